@@ -1,0 +1,40 @@
+"""corojax: differentiable co-rotational finite elements in JAX.
+
+Importing corojax enables float64 (``jax_enable_x64``): this is the one place the package changes global JAX
+configuration. Build a model with ``Scene.build(dtype=jnp.float32)`` to run in single precision.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from . import elements, rotations, scenes  # noqa: E402
+from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
+from .model import Model  # noqa: E402
+from .scene import Scene  # noqa: E402
+from .sections import BeamSection  # noqa: E402
+from .statics import RESULTS, SolverError, StaticPath, StaticResult, solve_static  # noqa: E402
+from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, SymmetricCRFTangent  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AbstractTangent",
+    "AutoSolver",
+    "AutodiffTangent",
+    "BeamSection",
+    "CRFTangent",
+    "Dense",
+    "Model",
+    "RESULTS",
+    "Scene",
+    "SolverError",
+    "SparseDirect",
+    "StaticPath",
+    "StaticResult",
+    "SymmetricCRFTangent",
+    "elements",
+    "rotations",
+    "scenes",
+    "solve_static",
+]

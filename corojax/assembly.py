@@ -1,0 +1,92 @@
+"""Assembly: element functions lifted over each group with ``vmap`` and scattered into global arrays.
+
+The state is ``x`` (n_nodes, 3) world positions and ``q`` (n_nodes, 4) node quaternions. The residual and the
+tangent live on the free dofs (supports are eliminated); the tangent is returned as the value array of the
+sparsity pattern fixed at build time (``model.dofs.pattern()``).
+
+Residual: ``r = f_int(x, q) - lam * f_ext(q)`` where ``f_ext`` holds the dead world forces and the dead world
+moments expressed in the current node frames, ``R_i^T m_i``. Its tangent includes the load stiffness of those
+moments, ``d(-lam R_i^T m_i)/d(dphi_i) = -lam skew(R_i^T m_i)``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from . import rotations as rot
+from .elements import beam as beam_element
+from .model import Model
+from .tangents import AbstractTangent
+
+__all__ = [
+    "beam_forces",
+    "internal_force",
+    "external_force",
+    "residual",
+    "tangent_values",
+    "apply_increment",
+    "expand_free",
+]
+
+Positions = Float[Array, "nodes 3"]
+Quaternions = Float[Array, "nodes 4"]
+
+
+def _beam_state(model: Model, x: Positions, q: Quaternions):
+    conn = model.beams.nodes.array
+    return x[conn], q[conn]
+
+
+def beam_forces(model: Model, x: Positions, q: Quaternions) -> Float[Array, "e 12"]:
+    """Element internal forces of every beam (eq. 7), ``(e, 12)``."""
+    xe, qe = _beam_state(model, x, q)
+    return jax.vmap(beam_element.internal_force)(xe, qe, model.beams.reference, model.beams.section)
+
+
+def internal_force(model: Model, x: Positions, q: Quaternions) -> Float[Array, " dofs"]:
+    """Assembled internal force on all ``6 n_nodes`` dofs (world forces, node-frame moments)."""
+    f = jnp.zeros(model.dofs.n_dofs, x.dtype)
+    return f.at[model.dofs.beam_dofs.array.reshape(-1)].add(beam_forces(model, x, q).reshape(-1))
+
+
+def external_force(model: Model, q: Quaternions, load_factor) -> Float[Array, " dofs"]:
+    """Dead loads at ``load_factor`` on all dofs: world forces, world moments rotated into node frames."""
+    m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
+    return load_factor * jnp.concatenate([model.force, m_node], axis=1).reshape(-1)
+
+
+def residual(model: Model, x: Positions, q: Quaternions, load_factor) -> Float[Array, " free"]:
+    """Out-of-balance force on the free dofs, ``f_int - lam f_ext``."""
+    r = internal_force(model, x, q) - external_force(model, q, load_factor)
+    return r[model.dofs.free.array]
+
+
+def tangent_values(
+    model: Model, x: Positions, q: Quaternions, load_factor, tangent: AbstractTangent
+) -> Float[Array, " nnz"]:
+    """Values of the free-dof tangent ``d r / d(dx, dphi)`` on ``model.dofs.pattern()``."""
+    d = model.dofs
+    xe, qe = _beam_state(model, x, q)
+    Ke = jax.vmap(tangent.beam)(xe, qe, model.beams.reference, model.beams.section)
+    nnz = d.pattern_rows.array.shape[0]
+    values = jax.ops.segment_sum(
+        Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
+    )
+    m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
+    K_load = -load_factor * jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)
+    return values.at[d.node_rot_slots.array].add(K_load.reshape(-1)[d.node_rot_entries.array])
+
+
+def expand_free(model: Model, du_free: Float[Array, " free"]) -> Float[Array, "nodes 6"]:
+    """Free-dof vector to per-node ``(dx, dphi)`` with zeros at fixed dofs, ``(n_nodes, 6)``."""
+    du = jnp.zeros(model.dofs.n_dofs, du_free.dtype).at[model.dofs.free.array].set(du_free)
+    return du.reshape(model.n_nodes, 6)
+
+
+def apply_increment(model: Model, x: Positions, q: Quaternions, du_free: Float[Array, " free"]):
+    """State update ``x + dx``, ``q * exp(dphi)`` (dphi in node frames) from a free-dof increment."""
+    du = expand_free(model, du_free)
+    q_new = jax.vmap(lambda qi, phi: rot.quat_mul(qi, rot.quat_exp(phi)))(q, du[:, 3:])
+    return x + du[:, :3], q_new

@@ -1,0 +1,129 @@
+"""The frozen Model: a pytree of arrays built by :meth:`corojax.Scene.build`.
+
+Float data (reference geometry, section constants, loads) are array leaves, so ``jax.grad``/``vmap`` with respect
+to them just works. Topology (connectivity, dof maps, sparsity pattern) is static: plain NumPy held in
+:class:`StaticArray`, hashed by content, so two models of the same topology share one compiled program.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .elements.beam import BeamReference
+from .linalg import SparsityPattern
+from .sections import BeamSection
+
+__all__ = ["StaticArray", "BeamGroup", "DofMap", "Model", "DOF_NAMES"]
+
+DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+
+
+class StaticArray:
+    """A read-only NumPy array usable as a static (hashable) pytree field; equality by content."""
+
+    __slots__ = ("array", "_hash")
+
+    def __init__(self, array):
+        a = np.array(array)
+        a.setflags(write=False)
+        self.array = a
+        self._hash = hash((a.shape, a.dtype.str, a.tobytes()))
+
+    def __hash__(self):
+        return self._hash
+
+    def __eq__(self, other):
+        return (
+            isinstance(other, StaticArray)
+            and self._hash == other._hash
+            and self.array.shape == other.array.shape
+            and bool(np.array_equal(self.array, other.array))
+        )
+
+    def __repr__(self):
+        return f"StaticArray(shape={self.array.shape}, dtype={self.array.dtype})"
+
+
+class BeamGroup(eqx.Module):
+    """All CR beam elements of a model.
+
+    **Fields:**
+    - ``nodes``: static ``(e, 2)`` node ids of each element.
+    - ``reference``: :class:`~corojax.elements.beam.BeamReference` with leaves of leading size ``e``.
+    - ``section``: :class:`~corojax.BeamSection` with one value per element (arrays of shape ``(e,)``).
+    """
+
+    nodes: StaticArray = eqx.field(static=True)
+    reference: BeamReference
+    section: BeamSection
+
+    @property
+    def count(self) -> int:
+        return self.nodes.array.shape[0]
+
+
+class DofMap(eqx.Module):
+    """Static numbering of the degrees of freedom.
+
+    Node ``i`` owns global dofs ``6 i .. 6 i + 5`` ordered ``(x, y, z, rx, ry, rz)``: translations in world axes,
+    rotation increments in the node frame. ``free`` lists the global dofs that are not fixed, in increasing
+    order; the linear systems are assembled on free dofs only (fixed dofs are eliminated).
+    """
+
+    n_nodes: int = eqx.field(static=True)
+    free: StaticArray = eqx.field(static=True)  # (n_free,) global dof ids
+    global_to_free: StaticArray = eqx.field(static=True)  # (6 n_nodes,) free index or -1
+    beam_dofs: StaticArray = eqx.field(static=True)  # (e, 12) global dofs of each beam
+    beam_entries: StaticArray = eqx.field(static=True)  # flat ids (e*144 + a*12 + b) of free-free entries
+    beam_slots: StaticArray = eqx.field(static=True)  # their slot in the sparse pattern
+    node_rot_entries: StaticArray = eqx.field(static=True)  # flat ids (node*9 + a*3 + b) of free rot-rot entries
+    node_rot_slots: StaticArray = eqx.field(static=True)
+    pattern_rows: StaticArray = eqx.field(static=True)  # (nnz,) unique COO pattern on free dofs
+    pattern_cols: StaticArray = eqx.field(static=True)
+
+    def pattern(self) -> SparsityPattern:
+        """The sparsity pattern of the free-dof tangent (index arrays as JAX arrays)."""
+        return SparsityPattern(
+            rows=jnp.asarray(self.pattern_rows.array), cols=jnp.asarray(self.pattern_cols.array), n=self.n_free
+        )
+
+    @property
+    def n_dofs(self) -> int:
+        return 6 * self.n_nodes
+
+    @property
+    def n_free(self) -> int:
+        return int(self.free.array.shape[0])
+
+
+class Model(eqx.Module):
+    """A frozen scene: reference state, element groups, supports and reference loads.
+
+    **Fields:**
+    - ``x0``: ``(n_nodes, 3)`` reference positions (world).
+    - ``q0``: ``(n_nodes, 4)`` reference node quaternions (node frame to world, scalar first).
+    - ``beams``: :class:`BeamGroup` or ``None`` when the scene has no beams.
+    - ``force``: ``(n_nodes, 3)`` dead nodal forces in world axes at load factor 1 (gravity included).
+    - ``moment``: ``(n_nodes, 3)`` dead nodal moments in world axes at load factor 1.
+    - ``dofs``: :class:`DofMap` (static numbering, eliminated supports, sparsity pattern).
+    - ``length_scale``: characteristic length (diagonal of the bounding box), used by tolerances.
+    """
+
+    x0: Float[Array, "nodes 3"]
+    q0: Float[Array, "nodes 4"]
+    beams: BeamGroup | None
+    force: Float[Array, "nodes 3"]
+    moment: Float[Array, "nodes 3"]
+    dofs: DofMap
+    length_scale: Float[Array, ""]
+
+    @property
+    def n_nodes(self) -> int:
+        return self.dofs.n_nodes
+
+    @property
+    def dtype(self):
+        return self.x0.dtype

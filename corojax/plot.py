@@ -1,0 +1,56 @@
+"""Matplotlib figures (optional dependency: ``pip install corojax[plot]``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["deformed_shape"]
+
+
+def _pyplot():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+    except ImportError as err:  # pragma: no cover - depends on the environment
+        raise ImportError("figures need matplotlib: pip install 'corojax[plot]'") from err
+    return plt
+
+
+def deformed_shape(model, result, path=None, *, title=None, show_path=True):
+    """3D figure of the reference shape (grey) and the deformed shape(s) of a static result.
+
+    **Arguments:** ``model`` (Model), ``result`` (StaticResult), ``path`` (file to write, e.g. ``.png``; optional),
+    ``show_path`` (draw the intermediate converged load levels in light blue).
+    **Returns:** the matplotlib Figure.
+    """
+    plt = _pyplot()
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    conn = model.beams.nodes.array
+    x0 = np.asarray(model.x0)
+    lines = [(x0, dict(color="0.6", lw=1.5, label="reference"))]
+    if show_path:
+        for xs in np.asarray(result.path.x)[np.asarray(result.converged)][:-1]:
+            lines.append((xs, dict(color="tab:blue", alpha=0.25, lw=1.0, label=None)))
+    lines.append((np.asarray(result.x), dict(color="tab:blue", lw=2.0, label=f"load factor {float(result.load_factor):.3g}")))
+    for xs, style in lines:
+        label = style.pop("label")
+        for k, (i, j) in enumerate(conn):
+            ax.plot(*np.stack([xs[i], xs[j]]).T, label=label if k == 0 else None, **style)
+    allx = np.concatenate([x0, np.asarray(result.x)])
+    centre = 0.5 * (allx.max(0) + allx.min(0))
+    half = 0.5 * float(np.max(allx.max(0) - allx.min(0))) or 1.0
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")
+    ax.legend(loc="upper left")
+    if title:
+        ax.set_title(title)
+    if path is not None:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+    return fig

@@ -1,0 +1,298 @@
+"""The mutable scene builder a user calls; :meth:`Scene.build` freezes it into a :class:`~corojax.model.Model`.
+
+Scenes are differentiable programs: every float a method takes (coordinates, section constants, loads) may be a
+JAX array, including a traced value, so a function that builds a scene and solves it can be ``jax.grad``-ed,
+``vmap``-ped and ``jit``-ted. Topology (node ids, connectivity, dof names) is plain Python and static. Values are
+validated when they are concrete; traced values are checked inside compiled code (result status).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import rotations as rot
+from .elements import beam as beam_element
+from .linalg import SparsityPattern
+from .model import DOF_NAMES, BeamGroup, DofMap, Model, StaticArray
+from .sections import BeamSection
+
+__all__ = ["Scene"]
+
+_SECTION_FIELDS = ("E", "G", "A", "Iy", "Iz", "J", "density")
+
+
+def _concrete(value):
+    """NumPy value of ``value``, or None when it is traced (checked later, inside compiled code)."""
+    try:
+        return np.asarray(value)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return None
+
+
+def _vector(value, size: int, what: str):
+    v = jnp.asarray(value)
+    if not jnp.issubdtype(v.dtype, jnp.floating):
+        v = v.astype(jnp.result_type(float))
+    if v.shape != (size,):
+        raise ValueError(f"{what} must have shape ({size},), got {v.shape}")
+    c = _concrete(v)
+    if c is not None and not np.all(np.isfinite(c)):
+        raise ValueError(f"{what} must be finite, got {c}")
+    return v
+
+
+class Scene:
+    """Builder of a structure: nodes, beams, supports and loads.
+
+    ```python
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0, 0, 0], [1, 0, 0], n=8, section=sec, up=(0, 0, 1))
+    sc.fix(ids[0])
+    sc.add_load(ids[-1], force=(0, 0, -1.0))
+    model = sc.build()
+    ```
+    """
+
+    def __init__(self):
+        self._x: list = []
+        self._q: list = []
+        self._beams: list[tuple[int, int, BeamSection, object]] = []
+        self._fixed: dict[int, set[int]] = {}
+        self._loads: list[tuple[int, object, object]] = []
+        self._gravity: list = []
+
+    # ------------------------------------------------------------------ nodes
+    @property
+    def n_nodes(self) -> int:
+        return len(self._x)
+
+    @property
+    def n_beams(self) -> int:
+        return len(self._beams)
+
+    def add_node(self, x, q=None) -> int:
+        """Add a rotational node at ``x`` (3,) with orientation ``q`` (4, unit, node frame to world; default
+        identity). Returns its id."""
+        xv = _vector(x, 3, f"position of node {self.n_nodes}")
+        if q is None:
+            qv = jnp.asarray([1.0, 0.0, 0.0, 0.0])
+        else:
+            qv = _vector(q, 4, f"quaternion of node {self.n_nodes}")
+            c = _concrete(qv)
+            if c is not None and abs(float(np.linalg.norm(c)) - 1.0) > 1e-8:
+                raise ValueError(
+                    f"quaternion of node {self.n_nodes} must be a unit quaternion (|q| = {np.linalg.norm(c):.6g});"
+                    " normalise it"
+                )
+        self._x.append(xv)
+        self._q.append(qv)
+        return self.n_nodes - 1
+
+    def _node_id(self, node, what: str) -> int:
+        if isinstance(node, (bool, np.bool_)) or not isinstance(node, (int, np.integer)):
+            raise ValueError(f"{what}: node ids are integers returned by add_node, got {node!r}")
+        node = int(node)
+        if not 0 <= node < self.n_nodes:
+            raise ValueError(f"{what}: unknown node id {node} (the scene has {self.n_nodes} nodes)")
+        return node
+
+    def _point_or_node(self, p, what: str) -> int:
+        if isinstance(p, (int, np.integer)) and not isinstance(p, (bool, np.bool_)):
+            return self._node_id(p, what)
+        return self.add_node(p)
+
+    # ------------------------------------------------------------------ beams
+    def add_beam(self, i: int, j: int, section: BeamSection, up=(0.0, 0.0, 1.0)) -> int:
+        """Add a CR Euler-Bernoulli beam between nodes ``i`` and ``j``; local y points toward ``up`` (3,).
+
+        Returns the element id."""
+        e = self.n_beams
+        i = self._node_id(i, f"beam {e}")
+        j = self._node_id(j, f"beam {e}")
+        if i == j:
+            raise ValueError(f"beam {e} connects node {i} to itself")
+        if not isinstance(section, BeamSection):
+            raise ValueError(f"beam {e}: section must be a corojax.BeamSection, got {type(section).__name__}")
+        self._beams.append((i, j, section, _vector(up, 3, f"up vector of beam {e}")))
+        return e
+
+    def add_beam_line(self, p0, p1, n: int = 1, *, section: BeamSection, up=(0.0, 0.0, 1.0)) -> list[int]:
+        """``n`` equal beams on the segment ``p0 -> p1``; ``p0``/``p1`` are coordinates or existing node ids.
+
+        Returns the ``n + 1`` node ids along the line."""
+        if not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"add_beam_line: n must be a positive integer, got {n!r}")
+        a = self._point_or_node(p0, "add_beam_line start")
+        if isinstance(p1, (int, np.integer)) and not isinstance(p1, (bool, np.bool_)):
+            b = self._node_id(p1, "add_beam_line end")
+            xb = self._x[b]
+        else:
+            b, xb = None, _vector(p1, 3, "add_beam_line end point")
+        xa = self._x[a]
+        ids = [a] + [self.add_node(xa + (k / n) * (xb - xa)) for k in range(1, n)]  # numbered along the line
+        ids.append(self.add_node(xb) if b is None else b)
+        for i, j in zip(ids[:-1], ids[1:]):
+            self.add_beam(i, j, section, up)
+        return ids
+
+    def add_beam_polyline(self, points, *, section: BeamSection, up=(0.0, 0.0, 1.0)) -> list[int]:
+        """One beam per segment of the polyline ``points`` (k, 3); returns the ``k`` node ids (arcs etc.)."""
+        pts = jnp.asarray(points)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise ValueError(f"add_beam_polyline: points must have shape (k >= 2, 3), got {pts.shape}")
+        ids = [self.add_node(p) for p in pts]
+        for i, j in zip(ids[:-1], ids[1:]):
+            self.add_beam(i, j, section, up)
+        return ids
+
+    # ------------------------------------------------------------------ supports and loads
+    def fix(self, node: int, dofs: str | Sequence[str] = "all") -> None:
+        """Fix dofs of ``node``: ``"all"`` or names among ``x y z rx ry rz`` (a string or a list).
+
+        Rotational dofs are increments in the node frame (= world axes at rest for default node frames)."""
+        node = self._node_id(node, "fix")
+        names = dofs.split() if isinstance(dofs, str) else list(dofs)
+        if names == ["all"]:
+            names = list(DOF_NAMES)
+        for name in names:
+            if name not in DOF_NAMES:
+                raise ValueError(f"fix(node {node}): unknown dof name {name!r}; use 'all' or any of {' '.join(DOF_NAMES)}")
+        self._fixed.setdefault(node, set()).update(DOF_NAMES.index(n) for n in names)
+
+    def add_load(self, node: int, force=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0.0)) -> None:
+        """Dead nodal force and moment (world axes), scaled by the load factor."""
+        node = self._node_id(node, "add_load")
+        self._loads.append(
+            (node, _vector(force, 3, f"force on node {node}"), _vector(moment, 3, f"moment on node {node}"))
+        )
+
+    def add_gravity(self, g=(0.0, 0.0, -9.81)) -> None:
+        """Gravity acceleration (3,) in world axes; beam weight lumped half to each end node, scaled by the load
+        factor."""
+        self._gravity.append(_vector(g, 3, "gravity"))
+
+    # ------------------------------------------------------------------ build
+    def build(self, dtype=None) -> Model:
+        """Validate and freeze the scene into a :class:`~corojax.model.Model` (float64 unless ``dtype``)."""
+        dtype = jnp.dtype(jnp.float64 if dtype is None else dtype)
+        if not jnp.issubdtype(dtype, jnp.floating):
+            raise ValueError(f"dtype must be a floating type, got {dtype}")
+        if self.n_nodes == 0:
+            raise ValueError("the scene has no nodes")
+        if self.n_beams == 0:
+            raise ValueError("the scene has no elements")
+        n_nodes = self.n_nodes
+        X = jnp.stack([jnp.asarray(v, dtype) for v in self._x])
+        Q = jnp.stack([jnp.asarray(v, dtype) for v in self._q])
+        Xc = _concrete(X)
+
+        beams = self._build_beams(X, Q, Xc, dtype)
+        dofs = self._build_dofs(beams)
+
+        force = jnp.zeros((n_nodes, 3), dtype)
+        moment = jnp.zeros((n_nodes, 3), dtype)
+        for node, f, m in self._loads:
+            force = force.at[node].add(jnp.asarray(f, dtype))
+            moment = moment.at[node].add(jnp.asarray(m, dtype))
+        if self._gravity:
+            g = sum(jnp.asarray(v, dtype) for v in self._gravity)
+            sec = beams.section
+            half_mass = 0.5 * sec.density * sec.A * beams.reference.length  # (e,)
+            conn = beams.nodes.array
+            weight = half_mass[:, None] * g[None, :]
+            force = force.at[conn[:, 0]].add(weight).at[conn[:, 1]].add(weight)
+
+        if Xc is not None:
+            extent = float(np.linalg.norm(Xc.max(axis=0) - Xc.min(axis=0)))
+            length_scale = jnp.asarray(extent, dtype)
+        else:
+            length_scale = jnp.linalg.norm(jnp.max(X, axis=0) - jnp.min(X, axis=0))
+        length_scale = jnp.maximum(length_scale, jnp.max(beams.reference.length))
+        return Model(x0=X, q0=Q, beams=beams, force=force, moment=moment, dofs=dofs, length_scale=length_scale)
+
+    def _build_beams(self, X, Q, Xc, dtype) -> BeamGroup:
+        conn = np.asarray([(i, j) for i, j, _, _ in self._beams], dtype=np.int64)
+        ups = jnp.stack([jnp.asarray(up, dtype) for _, _, _, up in self._beams])
+        upc = _concrete(ups)
+        if Xc is not None:
+            chords = Xc[conn[:, 1]] - Xc[conn[:, 0]]
+            lengths = np.linalg.norm(chords, axis=1)
+            scale = max(float(np.max(np.abs(Xc))), float(np.max(lengths)), np.finfo(np.float64).tiny)
+            for e in np.nonzero(lengths <= 1e-10 * scale)[0]:
+                i, j = conn[e]
+                raise ValueError(
+                    f"beam {e} (nodes {i} -> {j}) has zero or nearly zero length {lengths[e]:.3g}; merge its nodes"
+                )
+            if upc is not None:
+                up_norm = np.linalg.norm(upc, axis=1)
+                sine = np.linalg.norm(np.cross(chords / lengths[:, None], upc), axis=1) / np.where(up_norm > 0, up_norm, 1)
+                for e in np.nonzero((up_norm == 0) | (sine < 1e-6))[0]:
+                    raise ValueError(
+                        f"beam {e} (nodes {conn[e, 0]} -> {conn[e, 1]}): its up vector {upc[e]} is parallel to the beam"
+                        " axis (or zero); choose an up vector that is not along the beam"
+                    )
+        section_fields = {}
+        for name in _SECTION_FIELDS:
+            values = [jnp.asarray(getattr(sec, name), dtype) for _, _, sec, _ in self._beams]
+            for e, v in enumerate(values):
+                if v.shape != ():
+                    raise ValueError(f"beam {e}: section constant {name} must be a scalar, got shape {v.shape}")
+            stacked = jnp.stack(values)
+            c = _concrete(stacked)
+            if c is not None:
+                bad = ~np.isfinite(c) | ((c < 0) if name == "density" else (c <= 0))
+                for e in np.nonzero(bad)[0]:
+                    need = "finite and >= 0" if name == "density" else "finite and > 0"
+                    raise ValueError(f"beam {e}: section constant {name} = {c[e]} must be {need}")
+            section_fields[name] = stacked
+        section = BeamSection(**section_fields)
+        reference = jax.vmap(beam_element.beam_reference)(X[conn[:, 0]], X[conn[:, 1]], Q[conn[:, 0]], Q[conn[:, 1]], ups)
+        return BeamGroup(nodes=StaticArray(conn), reference=reference, section=section)
+
+    def _build_dofs(self, beams: BeamGroup) -> DofMap:
+        n_nodes = self.n_nodes
+        fixed = np.zeros((n_nodes, 6), dtype=bool)
+        for node, ks in self._fixed.items():
+            fixed[node, sorted(ks)] = True
+        connected = np.zeros(n_nodes, dtype=bool)
+        connected[beams.nodes.array.ravel()] = True
+        for node in np.nonzero(~connected & ~fixed.all(axis=1))[0]:
+            raise ValueError(f"node {node} is not connected to any element and not fixed: fix it or connect it")
+        fixed = fixed.ravel()
+        free = np.nonzero(~fixed)[0]
+        if free.size == 0:
+            raise ValueError("every dof is fixed: nothing to solve")
+        g2f = -np.ones(6 * n_nodes, dtype=np.int64)
+        g2f[free] = np.arange(free.size)
+
+        conn = beams.nodes.array
+        beam_dofs = (6 * conn[:, :, None] + np.arange(6)[None, None, :]).reshape(-1, 12)
+        fr = g2f[beam_dofs]  # (e, 12)
+        e_idx, a_idx, b_idx = np.nonzero((fr[:, :, None] >= 0) & (fr[:, None, :] >= 0))
+        entries = e_idx * 144 + a_idx * 12 + b_idx
+        # rotation-rotation blocks of every node (stiffness of dead world moments expressed in node frames)
+        node_rot = g2f.reshape(n_nodes, 6)[:, 3:]
+        n_idx, c_idx, d_idx = np.nonzero((node_rot[:, :, None] >= 0) & (node_rot[:, None, :] >= 0))
+        rows = np.concatenate([fr[e_idx, a_idx], node_rot[n_idx, c_idx]])
+        cols = np.concatenate([fr[e_idx, b_idx], node_rot[n_idx, d_idx]])
+        with jax.ensure_compile_time_eval():  # topology is static, even when build() runs under jit
+            pattern, slots = SparsityPattern.from_entries(rows, cols, int(free.size))
+            pattern_rows, pattern_cols = np.asarray(pattern.rows), np.asarray(pattern.cols)
+        slots = np.asarray(slots)
+        return DofMap(
+            n_nodes=n_nodes,
+            free=StaticArray(free),
+            global_to_free=StaticArray(g2f),
+            beam_dofs=StaticArray(beam_dofs),
+            beam_entries=StaticArray(entries),
+            beam_slots=StaticArray(slots[: entries.size]),
+            node_rot_entries=StaticArray(n_idx * 9 + c_idx * 3 + d_idx),
+            node_rot_slots=StaticArray(slots[entries.size :]),
+            pattern_rows=StaticArray(pattern_rows),
+            pattern_cols=StaticArray(pattern_cols),
+        )
+

@@ -1,0 +1,125 @@
+"""Beam cross sections: elastic and inertial constants of a prismatic Euler-Bernoulli beam.
+
+Section axes are the element's local axes: x along the beam, y the "up" direction given when the beam is
+created, z = x cross y. ``Iy`` is the second moment of area about local y (it resists bending in the local
+x-z plane, i.e. deflection along z), ``Iz`` about local z (deflection along y, i.e. along "up").
+Units are whatever consistent system the user chooses (e.g. N, m, kg).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+__all__ = ["BeamSection", "rectangle_torsion_constant"]
+
+Scalar = Float[Array, ""]
+
+
+def _as_float(v: ArrayLike) -> Array:
+    v = jnp.asarray(v)
+    if not jnp.issubdtype(v.dtype, jnp.floating):
+        v = v.astype(jnp.result_type(float))
+    return v
+
+
+def rectangle_torsion_constant(a: ArrayLike, b: ArrayLike, terms: int = 50) -> Array:
+    """St-Venant torsion constant of a solid a x b rectangle (not the polar moment).
+
+    Exact series (Timoshenko & Goodier): with ``a >= b``,
+    ``J = a b^3 / 3 * [1 - 192/pi^5 * (b/a) * sum_{n odd} tanh(n pi a / (2 b)) / n^5]``.
+    For a square, ``J = 0.140577 a^4`` (the polar moment would be ``a^4/6``). Differentiable in a and b.
+    """
+    a = _as_float(a)
+    b = _as_float(b)
+    long = jnp.maximum(a, b)
+    short = jnp.minimum(a, b)
+    n = jnp.arange(1, 2 * terms, 2, dtype=long.dtype)
+    ratio = long / short
+    s = jnp.sum(jnp.tanh(n * (jnp.pi / 2.0) * ratio) / n**5)
+    return long * short**3 / 3.0 * (1.0 - 192.0 / jnp.pi**5 / ratio * s)
+
+
+class BeamSection(eqx.Module):
+    """Constants of a beam section (all scalars, or arrays of one value per element).
+
+    **Fields:**
+    - ``E``: Young's modulus [force/length^2].
+    - ``G``: shear modulus [force/length^2].
+    - ``A``: area [length^2].
+    - ``Iy``, ``Iz``: second moments of area about local y and z [length^4].
+    - ``J``: St-Venant torsion constant [length^4].
+    - ``density``: mass density [mass/length^3] (0 is allowed for statics).
+    """
+
+    E: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    G: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    A: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    Iy: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    Iz: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    J: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    density: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=0.0)
+
+    @property
+    def EA(self):
+        return self.E * self.A
+
+    @property
+    def GJ(self):
+        return self.G * self.J
+
+    @property
+    def EIy(self):
+        return self.E * self.Iy
+
+    @property
+    def EIz(self):
+        return self.E * self.Iz
+
+    @classmethod
+    def rectangle(cls, E, nu, width, height, density=0.0) -> "BeamSection":
+        """Solid rectangle: ``height`` along local y ("up"), ``width`` along local z.
+
+        ``A = w h``, ``Iz = w h^3/12`` (bending with deflection along up), ``Iy = h w^3/12``,
+        ``G = E / (2 (1 + nu))``, ``J`` the St-Venant constant of :func:`rectangle_torsion_constant`.
+        """
+        E, nu, w, h, rho = map(_as_float, (E, nu, width, height, density))
+        return cls(
+            E=E,
+            G=E / (2.0 * (1.0 + nu)),
+            A=w * h,
+            Iy=h * w**3 / 12.0,
+            Iz=w * h**3 / 12.0,
+            J=rectangle_torsion_constant(w, h),
+            density=rho,
+        )
+
+    @classmethod
+    def circle(cls, E, nu, radius, density=0.0) -> "BeamSection":
+        """Solid circle: ``A = pi r^2``, ``Iy = Iz = pi r^4 / 4``, ``J = pi r^4 / 2`` (exact for a circle)."""
+        E, nu, r, rho = map(_as_float, (E, nu, radius, density))
+        inertia = jnp.pi * r**4 / 4.0
+        return cls(
+            E=E, G=E / (2.0 * (1.0 + nu)), A=jnp.pi * r**2, Iy=inertia, Iz=inertia, J=2.0 * inertia, density=rho
+        )
+
+    @classmethod
+    def tube(cls, E, nu, outer_radius, thickness, density=0.0) -> "BeamSection":
+        """Circular tube of outer radius ``outer_radius`` and wall ``thickness`` (0 < thickness <= outer_radius).
+
+        ``A = pi (ro^2 - ri^2)``, ``Iy = Iz = pi (ro^4 - ri^4) / 4``, ``J = pi (ro^4 - ri^4) / 2`` (exact for a
+        closed circular tube).
+        """
+        E, nu, ro, t, rho = map(_as_float, (E, nu, outer_radius, thickness, density))
+        ri = ro - t
+        inertia = jnp.pi * (ro**4 - ri**4) / 4.0
+        return cls(
+            E=E,
+            G=E / (2.0 * (1.0 + nu)),
+            A=jnp.pi * (ro**2 - ri**2),
+            Iy=inertia,
+            Iz=inertia,
+            J=2.0 * inertia,
+            density=rho,
+        )

@@ -1,0 +1,62 @@
+"""Tangent strategies: how the solvers obtain element stiffness matrices.
+
+Passed to the solvers as ``tangent=...``, like diffrax passes solvers. The Newton equilibrium does not depend on
+the choice (the residual is always the element force of eq. 7); only the convergence rate does. Gradients by
+implicit differentiation always use the exact (autodiff) derivative of the residual.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+from jaxtyping import Array, Float
+
+from .elements import beam
+from .sections import BeamSection
+
+__all__ = ["AbstractTangent", "CRFTangent", "SymmetricCRFTangent", "AutodiffTangent"]
+
+
+class AbstractTangent(eqx.Module):
+    """Interface: ``beam(x (2,3), q (2,4), ref, section) -> (12, 12)`` element tangent in ``(dx, dphi)``."""
+
+    symmetric: eqx.AbstractVar[bool]
+
+    @abc.abstractmethod
+    def beam(
+        self, x: Float[Array, "2 3"], q: Float[Array, "2 4"], ref: beam.BeamReference, section: BeamSection
+    ) -> Float[Array, "12 12"]:
+        raise NotImplementedError
+
+
+class CRFTangent(AbstractTangent):
+    """Hand-derived consistent CRF tangent of eq. (9), ``K_GM - K_GR - K_GP`` (+ ``K_GH`` if ``geometric_H``).
+
+    Non-symmetric. ``geometric_H=False`` by default, as in the white paper (its effect is small: measured in
+    ``tests/test_beam.py``).
+    """
+
+    geometric_H: bool = eqx.field(static=True, default=False)
+    symmetric: bool = eqx.field(static=True, default=False, init=False)
+
+    def beam(self, x, q, ref, section):
+        return beam.crf_tangent(x, q, ref, section, geometric_H=self.geometric_H)
+
+
+class SymmetricCRFTangent(AbstractTangent):
+    """Symmetrized CRF tangent (white paper, after eq. 9): exactly symmetric, slightly inexact."""
+
+    symmetric: bool = eqx.field(static=True, default=True, init=False)
+
+    def beam(self, x, q, ref, section):
+        return beam.symmetric_crf_tangent(x, q, ref, section)
+
+
+class AutodiffTangent(AbstractTangent):
+    """``jax.jacfwd`` of the element force: the exact derivative of the residual (quadratic Newton)."""
+
+    symmetric: bool = eqx.field(static=True, default=False, init=False)
+
+    def beam(self, x, q, ref, section):
+        return beam.autodiff_tangent(x, q, ref, section)

@@ -1,0 +1,168 @@
+"""Nonlinear statics through the public API: closed forms, published benchmarks, compile-once, failures."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import corojax as cj
+from corojax import scenes, statics
+
+TANGENTS = [cj.AutodiffTangent(), cj.CRFTangent(), cj.SymmetricCRFTangent()]
+
+
+@pytest.mark.parametrize("n", [1, 4, 16])
+def test_cantilever_tip_load_matches_linear_closed_form(n):
+    L = 10.0
+    sc = scenes.cantilever_tip_load(n, length=L)
+    model = sc.build()
+    res = cj.solve_static(model, steps=1)
+    sec = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=1.0, height=1.0)
+    P = 1e-4 * 3.0 * float(sec.E * sec.Iz) / L**2
+    expected = P * L**3 / (3.0 * float(sec.E * sec.Iz))
+    tip = model.n_nodes - 1
+    np.testing.assert_allclose(float(model.x0[tip, 2] - res.x[tip, 2]), expected, rtol=1e-6)
+
+
+def relative_residuals(res, level):
+    h = np.asarray(res.residual_norms[level])
+    return h[np.isfinite(h)]
+
+
+@pytest.mark.parametrize("turns", [0.25, 0.5, 0.75, 1.0, 2.0])
+@pytest.mark.parametrize("tangent", TANGENTS, ids=lambda t: type(t).__name__)
+def test_cantilever_end_moment_closed_form(turns, tangent):
+    n, L = 10, 1.0
+    model = scenes.cantilever_end_moment(n, turns=turns, length=L).build()
+    steps = int(np.ceil(8 * turns))
+    res = cj.solve_static(model, steps=steps, tangent=tangent, max_iterations=40)
+    expected = scenes.cantilever_end_moment_solution(n, turns, L)
+    np.testing.assert_allclose(np.asarray(res.x), expected, atol=1e-8 * L)
+    # the continuous circle, within the chord error of the polygon
+    R = L / (2 * np.pi * turns)
+    phi = 2 * np.pi * turns
+    circle_tip = np.array([R * np.sin(phi), 0.0, R * (1 - np.cos(phi))])
+    assert np.linalg.norm(np.asarray(res.x[-1]) - circle_tip) < 0.02 * L
+    print(f"\n{type(tangent).__name__} turns={turns}: Newton iterations per load step {np.asarray(res.iterations).tolist()}")
+    if isinstance(tangent, cj.AutodiffTangent):
+        seq = relative_residuals(res, -1) / np.linalg.norm(np.asarray(model.moment))
+        print("  relative residuals of the last step:", " ".join(f"{v:.1e}" for v in seq))
+        # quadratic convergence: e_{k+1} <= C e_k^2 once e_k < 1e-2 (the last value sits at the round-off floor)
+        pairs = [(a, b) for a, b in zip(seq[:-2], seq[1:-1]) if a < 1e-2]
+        assert pairs, seq
+        assert all(b <= 10.0 * a**2 for a, b in pairs), seq
+
+
+@pytest.mark.parametrize("n", [8, 16])
+def test_bend_45_matches_published_tip_coordinates(n):
+    model = scenes.bend_45(n, load=600.0).build()
+    res = cj.solve_static(model, steps=4)  # levels 150, 300, 450, 600
+    tip = model.n_nodes - 1
+    for level, load in ((1, 300.0), (2, 450.0), (3, 600.0)):
+        got = np.asarray(res.path.x[level, tip])
+        ref = np.asarray(scenes.BEND_45_REFERENCE[load])
+        err = np.linalg.norm(got - ref) / np.linalg.norm(ref)
+        print(f"\nbend_45 n={n} P={load}: tip {np.round(got, 3)} vs Simo & Vu-Quoc {ref}: {100 * err:.2f}%")
+        assert err < 0.01
+
+
+def test_second_solve_with_new_values_does_not_recompile(monkeypatch):
+    counted = eqx.filter_jit(eqx.debug.assert_max_traces(statics._solve_static, max_traces=1))
+    monkeypatch.setattr(statics, "_solve_static_jit", counted)
+    tips = []
+    for load, E in ((1.0, 1e7), (2.0, 3e7)):
+        sec = cj.BeamSection.rectangle(E=E, nu=0.3, width=1.0, height=1.0)
+        sc = cj.Scene()
+        ids = sc.add_beam_line([0, 0, 0], [10.0, 0, 0], n=4, section=sec)
+        sc.fix(ids[0])
+        sc.add_load(ids[-1], force=(0.0, 0.0, -load))
+        tips.append(float(cj.solve_static(sc.build(), steps=2).x[-1, 2]))
+    assert tips[0] != tips[1]
+
+
+def test_jit_of_build_and_solve_compiles_once():
+    @jax.jit
+    @eqx.debug.assert_max_traces(max_traces=1)
+    def tip_deflection(load, width):
+        sec = cj.BeamSection.rectangle(E=1e7, nu=0.3, width=width, height=1.0)
+        sc = cj.Scene()
+        ids = sc.add_beam_line([0, 0, 0], [10.0, 0, 0], n=4, section=sec)
+        sc.fix(ids[0])
+        sc.add_load(ids[-1], force=jnp.stack([0.0, load, 0.0]))
+        return cj.solve_static(sc.build(), steps=1, throw=False).x[-1, 1]
+
+    a = tip_deflection(1.0, 1.0)
+    b = tip_deflection(2.0, 0.5)
+    # linear regime: deflection along y ~ P / Iy, Iy ~ width^3
+    np.testing.assert_allclose(float(b) / float(a), 2.0 * 8.0, rtol=1e-3)
+
+
+def test_vmap_over_section_constants_matches_loop():
+    def tip(E):
+        sc = scenes.cantilever_tip_load(2, section=cj.BeamSection.rectangle(E=E, nu=0.3, width=1.0, height=1.0), load=10.0)
+        return cj.solve_static(sc.build(), steps=1, throw=False).x[-1, 2]
+
+    Es = jnp.asarray([1e6, 1e7, 1e8])
+    np.testing.assert_allclose(jax.vmap(tip)(Es), [float(tip(E)) for E in Es], rtol=1e-12)
+
+
+def test_failure_is_reported_and_raised_with_state():
+    sec = cj.BeamSection.rectangle(E=1e7, nu=0.3, width=1.0, height=1.0)
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0, 0, 0], [10.0, 0, 0], n=2, section=sec)
+    sc.fix(ids[0], "x y z")  # pinned: free to rotate about its axis -> mechanism (torsion about x)
+    sc.add_load(ids[-1], force=(0.0, 0.0, -1.0))
+    model = sc.build()
+    res = cj.solve_static(model, steps=2, throw=False, max_iterations=5, max_cutbacks=2)
+    assert not bool(res.success)
+    assert res.message
+    assert bool(jnp.all(jnp.isfinite(res.x))) and bool(jnp.all(jnp.isfinite(res.q)))
+    with pytest.raises(cj.SolverError) as info:
+        cj.solve_static(model, steps=2, max_iterations=5, max_cutbacks=2)
+    assert bool(jnp.all(jnp.isfinite(info.value.result.x)))
+
+
+def _line(sc, sec, **kw):
+    return sc.add_beam_line([0, 0, 0], [1.0, 0, 0], n=2, section=sec, **kw)
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda sc, sec: sc.add_beam(0, 7, sec), "unknown node id 7"),
+        (lambda sc, sec: sc.fix(0, "x w"), "unknown dof name 'w'"),
+        (lambda sc, sec: sc.add_load(9, force=(1, 0, 0)), "unknown node id 9"),
+        (lambda sc, sec: sc.add_node([0.0, np.nan, 0.0]), "must be finite"),
+        (lambda sc, sec: sc.add_node([0.0, 0.0, 0.0], q=[1.0, 0.1, 0.0, 0.0]), "unit quaternion"),
+    ],
+)
+def test_bad_input_at_the_call(make, match):
+    sec = cj.BeamSection.rectangle(E=1e7, nu=0.3, width=1.0, height=1.0)
+    sc = cj.Scene()
+    _line(sc, sec)
+    with pytest.raises(ValueError, match=match):
+        make(sc, sec)
+
+
+def test_bad_input_at_build():
+    sec = cj.BeamSection.rectangle(E=1e7, nu=0.3, width=1.0, height=1.0)
+    sc = cj.Scene()
+    a = sc.add_node([0, 0, 0])
+    b = sc.add_node([0, 0, 0])
+    sc.add_beam(a, b, sec)
+    with pytest.raises(ValueError, match="beam 0 .* zero or nearly zero length"):
+        sc.build()
+    sc = cj.Scene()
+    sc.add_beam_line([0, 0, 0], [0, 0, 1.0], n=2, section=sec, up=(0, 0, 1))
+    with pytest.raises(ValueError, match="up vector .* parallel"):
+        sc.build()
+    sc = cj.Scene()
+    _line(sc, cj.BeamSection.rectangle(E=-1.0, nu=0.3, width=1.0, height=1.0))
+    with pytest.raises(ValueError, match="section constant E"):
+        sc.build()
+    sc = cj.Scene()
+    _line(sc, sec)
+    sc.add_node([5.0, 0, 0])
+    with pytest.raises(ValueError, match="node 3 is not connected"):
+        sc.build()
