@@ -8,18 +8,19 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import elements, rotations, scenes  # noqa: E402
+from . import assembly, elements, linalg, rotations, scenes  # noqa: E402
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
 from .model import Model  # noqa: E402
 from .scene import Scene  # noqa: E402
 from .sections import BeamSection  # noqa: E402
-from .statics import RESULTS, SolverError, StaticPath, StaticResult, solve_static  # noqa: E402
+from .statics import RESULTS, ArcLengthPath, SolverError, StaticPath, StaticResult, arc_length, solve_static  # noqa: E402
 from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, SymmetricCRFTangent  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AbstractTangent",
+    "ArcLengthPath",
     "AutoSolver",
     "AutodiffTangent",
     "BeamSection",
@@ -33,7 +34,10 @@ __all__ = [
     "StaticPath",
     "StaticResult",
     "SymmetricCRFTangent",
+    "arc_length",
+    "assembly",
     "elements",
+    "linalg",
     "rotations",
     "scenes",
     "solve_static",

@@ -17,6 +17,8 @@ __all__ = [
     "cantilever_end_moment_solution",
     "bend_45",
     "BEND_45_REFERENCE",
+    "euler_column",
+    "toggle_frame",
     "CANONICAL",
 ]
 
@@ -90,8 +92,43 @@ def bend_45(n: int = 8, *, load=600.0, radius=100.0) -> Scene:
     return sc
 
 
+def euler_column(n: int = 10, *, length=1.0, imperfection=1e-3, section: BeamSection | None = None) -> Scene:
+    """Cantilever column (clamped at the origin, free top at ``(0, 0, L)``) under an axial dead load.
+
+    The load is scaled so that load factor 1 is Euler's critical load ``P_cr = pi^2 E I / (4 L^2)``; a lateral
+    tip force ``imperfection * P_cr`` along x triggers the buckling mode. The equilibrium path (by
+    :func:`corojax.arc_length`) rises toward ``lam = 1`` and, past buckling, follows the elastica, whose load
+    grows only slowly (``P / P_cr ~ 1 + theta_tip^2 / 8``). Default section 0.02 x 0.02, ``E = 2.1e11``.
+    """
+    sec = BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.02) if section is None else section
+    p_cr = np.pi**2 * sec.E * sec.Iz / (4.0 * length**2)
+    sc = Scene()
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [0.0, 0.0, length], n=n, section=sec, up=(1.0, 0.0, 0.0))
+    sc.fix(ids[0])
+    sc.add_load(ids[-1], force=(imperfection * p_cr, 0.0, -1.0 * p_cr))
+    return sc
+
+
+def toggle_frame(n: int = 10, *, half_span=12.943, rise=0.386, load=100.0) -> Scene:
+    """Williams' shallow toggle frame: two beams clamped at ``(-/+ half_span, 0, 0)`` meeting at an apex
+    ``(0, 0, rise)`` loaded downward (``-load`` along z). Snap-through with a limit point (use
+    :func:`corojax.arc_length`). Section ``E = 10.3e6``, 0.753 x 0.243 (``A = 0.183``, ``I = 9.0e-4``), inch-pound
+    units as in Williams (1964).
+    """
+    sec = BeamSection.rectangle(E=10.3e6, nu=0.3, width=0.753, height=0.243)
+    sc = Scene()
+    left = sc.add_beam_line([-half_span, 0.0, 0.0], [0.0, 0.0, rise], n=n // 2, section=sec, up=(0.0, 0.0, 1.0))
+    right = sc.add_beam_line(left[-1], [half_span, 0.0, 0.0], n=n - n // 2, section=sec, up=(0.0, 0.0, 1.0))
+    sc.fix(left[0])
+    sc.fix(right[-1])
+    sc.add_load(left[-1], force=(0.0, 0.0, -1.0 * load))
+    return sc
+
+
 CANONICAL = {
     "cantilever-tip-load": cantilever_tip_load,
     "cantilever-end-moment": cantilever_end_moment,
     "bend-45": bend_45,
+    "euler-column": euler_column,
+    "toggle-frame": toggle_frame,
 }

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax
+import numpy as np
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
@@ -18,7 +19,7 @@ from .linalg import AbstractLinearSolver, default_solver
 from .model import Model
 from .tangents import AbstractTangent, AutodiffTangent
 
-__all__ = ["RESULTS", "SolverError", "StaticPath", "StaticResult", "solve_static"]
+__all__ = ["RESULTS", "SolverError", "StaticPath", "StaticResult", "solve_static", "ArcLengthPath", "arc_length"]
 
 
 class RESULTS(eqx.Enumeration):
@@ -316,5 +317,232 @@ def _raise_if_failed(result):
     if status.is_traced():
         return status.error_if(result, status != RESULTS.successful)
     if not bool(status == RESULTS.successful):
-        raise SolverError(f"{RESULTS[status]} (reached load factor {float(result.load_factor):.6g})", result)
+        lam = result.load_factor if isinstance(result, StaticResult) else result.load_factor[result.n_steps - 1]
+        raise SolverError(f"{RESULTS[status]} (reached load factor {float(lam):.6g})", result)
     return result
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# arc-length continuation
+
+
+class ArcLengthPath(eqx.Module):
+    """Equilibrium path of :func:`arc_length` (``max_steps`` rows; rows past ``n_steps`` repeat the last state).
+
+    **Fields:** ``load_factor`` ``(steps,)``, ``x`` ``(steps, n_nodes, 3)``, ``q`` ``(steps, n_nodes, 4)``,
+    ``converged`` ``(steps,)``, ``iterations`` ``(steps,)`` (corrector iterations, all attempts),
+    ``arc_length`` ``(steps,)`` (the ``ds`` each step used), ``n_steps`` (converged steps), ``status``.
+    """
+
+    load_factor: Float[Array, " steps"]
+    x: Float[Array, "steps nodes 3"]
+    q: Float[Array, "steps nodes 4"]
+    converged: Bool[Array, " steps"]
+    iterations: Int[Array, " steps"]
+    arc_length: Float[Array, " steps"]
+    n_steps: Int[Array, ""]
+    status: RESULTS
+
+    @property
+    def message(self) -> str:
+        return RESULTS[self.status]
+
+    @property
+    def success(self):
+        return self.status == RESULTS.successful
+
+
+def _translation_mask(model: Model) -> Array:
+    """``(n_free,)`` 1.0 on free translational dofs, 0.0 on rotations."""
+    is_translation = (model.dofs.free.array % 6) < 3
+    return jnp.asarray(np.asarray(is_translation, dtype=float), model.dtype)
+
+
+def _arc_length(
+    model: Model,
+    ds: Float[Array, ""],
+    max_steps: int,
+    tangent: AbstractTangent,
+    linear_solver: AbstractLinearSolver,
+    tol: float,
+    increment_tol: float,
+    max_iterations: int,
+    target_iterations: int,
+    ds_min_factor: float,
+    ds_max_factor: float,
+    psi: float,
+    max_load_factor: float | None,
+) -> ArcLengthPath:
+    dtype = model.x0.dtype
+    state = linear_solver.init(model.dofs.pattern())
+    mask = _translation_mask(model)
+    free = model.dofs.free.array
+    f_norm = jnp.linalg.norm(assembly.external_force(model, model.q0, jnp.asarray(1.0, dtype))[free])
+    force_scale = jnp.where(f_norm > 0.0, f_norm, jnp.ones_like(f_norm))
+    roundoff = 100.0 * jnp.finfo(dtype).eps
+    ds = jnp.asarray(ds, dtype)
+    ds_min, ds_max = ds * ds_min_factor, ds * ds_max_factor
+
+    def solve_two(x, q, lam, r):
+        values = assembly.tangent_values(model, x, q, lam, tangent)
+        f_ref = assembly.external_force(model, q, jnp.asarray(1.0, dtype))[free]
+        both = jax.vmap(lambda b: linear_solver.solve(state, values, b))(jnp.stack([-r, f_ref]))
+        return both[0], both[1]
+
+    def translations(x):
+        return jnp.concatenate([x, jnp.zeros_like(x)], axis=1).reshape(-1)[free] * mask
+
+    def attempt(x0, q0, lam0, t_prev, ds_k):
+        """Predictor along the tangent (sign from t_prev), then Newton on the residual + spherical constraint."""
+        r0 = assembly.residual(model, x0, q0, lam0)
+        _, u_f = solve_two(x0, q0, lam0, r0)
+        u_fT = u_f * mask
+        sign = jnp.where(jnp.dot(u_fT, t_prev[:-1]) + psi**2 * t_prev[-1] >= 0.0, 1.0, -1.0)
+        dlam = sign * ds_k / jnp.sqrt(jnp.dot(u_fT, u_fT) + psi**2)
+        x, q = assembly.apply_increment(model, x0, q0, dlam * u_f)
+        lam = lam0 + dlam
+        base = translations(x0)
+
+        def cond(c):
+            *_, it, done, bad = c
+            return (~done) & (~bad) & (it < max_iterations)
+
+        def body(c):
+            x, q, lam, it, _, _ = c
+            r = assembly.residual(model, x, q, lam)
+            a, b = solve_two(x, q, lam, r)
+            dx = translations(x) - base
+            dl = lam - lam0
+            g = jnp.dot(dx, dx) + psi**2 * dl**2 - ds_k**2
+            dlam = -(g + 2.0 * jnp.dot(dx, a)) / (2.0 * jnp.dot(dx, b) + 2.0 * psi**2 * dl)
+            du = a + dlam * b
+            bad = ~(jnp.all(jnp.isfinite(du)) & jnp.isfinite(dlam))
+            du = jnp.where(bad, jnp.zeros_like(du), du)
+            dlam = jnp.where(bad, 0.0, dlam)
+            x, q = assembly.apply_increment(model, x, q, du)
+            lam = lam + dlam
+            rn = jnp.linalg.norm(assembly.residual(model, x, q, lam))
+            dn = jnp.maximum(_increment_norm(model, du), jnp.abs(dlam))
+            done = ((rn <= tol * force_scale) | (dn <= roundoff)) & (dn <= increment_tol)
+            bad = bad | ~jnp.isfinite(rn)
+            return x, q, lam, it + 1, done, bad
+
+        x, q, lam, it, done, bad = jax.lax.while_loop(
+            cond, body, (x, q, lam, jnp.asarray(0), jnp.asarray(False), jnp.asarray(False))
+        )
+        dx = translations(x) - base
+        return x, q, lam, it, done & ~bad, jnp.concatenate([dx, jnp.stack([lam - lam0])]), bad
+
+    n_t = int(mask.shape[0]) + 1
+
+    def step(carry, _):
+        x, q, lam, t_prev, ds_k, alive, n_ok = carry
+
+        def a_cond(c):
+            *_, ok, alive, _ = c
+            return alive & ~ok
+
+        def a_body(c):
+            x_c, q_c, lam_c, t_c, ds_c, iters, _, _, _ = c
+            xn, qn, lamn, it, ok, t_new, bad = attempt(x, q, lam, t_prev, ds_c)
+            ds_next = jnp.where(ok, ds_c, 0.5 * ds_c)
+            alive = ok | (ds_next >= ds_min)
+            status = RESULTS.where(ok, RESULTS.successful, RESULTS.where(bad, RESULTS.singular_tangent, RESULTS.newton_failed))
+            keep = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
+            return keep(xn, x_c), keep(qn, q_c), keep(lamn, lam_c), keep(t_new, t_c), ds_next, iters + it, ok, alive, status
+
+        init = (x, q, lam, t_prev, ds_k, jnp.asarray(0), jnp.asarray(False), alive, RESULTS.successful)
+        xn, qn, lamn, tn, ds_used, iters, ok, _, status = jax.lax.while_loop(a_cond, a_body, init)
+        ok = ok & alive
+        # adapt ds to the iteration count, within bounds
+        factor = jnp.clip(jnp.sqrt(target_iterations / jnp.maximum(iters, 1).astype(dtype)), 0.5, 2.0)
+        ds_new = jnp.where(ok, jnp.clip(ds_used * factor, ds_min, ds_max), ds_used)
+        stop = ok & (jnp.abs(lamn) >= max_load_factor) if max_load_factor is not None else jnp.asarray(False)
+        alive_next = ok & ~stop
+        failed = alive & ~ok
+        carry = (xn, qn, lamn, tn, ds_new, alive_next, n_ok + jnp.where(ok, 1, 0))
+        return carry, (lamn, xn, qn, ok, iters, ds_used, status, failed)
+
+    t0 = jnp.zeros((n_t,), dtype).at[-1].set(1.0)  # first predictor: load increasing
+    init = (model.x0, model.q0, jnp.asarray(0.0, dtype), t0, ds, jnp.asarray(True), jnp.asarray(0))
+    carry, out = jax.lax.scan(step, init, None, length=max_steps)
+    lams, xs, qs, oks, iters, dss, statuses, failed = out
+    first_fail = jnp.argmax(failed)
+    status = RESULTS.where(jnp.any(failed), jax.tree.map(lambda s: s[first_fail], statuses), RESULTS.successful)
+    return ArcLengthPath(
+        load_factor=lams, x=xs, q=qs, converged=oks, iterations=iters, arc_length=dss, n_steps=carry[6], status=status
+    )
+
+
+_arc_length_jit = eqx.filter_jit(_arc_length)
+
+
+def arc_length(
+    model: Model,
+    ds,
+    max_steps: int = 50,
+    *,
+    tangent: AbstractTangent = AutodiffTangent(),
+    linear_solver: AbstractLinearSolver | None = None,
+    tol: float = 1e-8,
+    increment_tol: float = 1e-6,
+    max_iterations: int = 25,
+    target_iterations: int = 5,
+    ds_min_factor: float = 1.0 / 1024.0,
+    ds_max_factor: float = 8.0,
+    psi: float = 0.0,
+    max_load_factor: float | None = None,
+    throw: bool = True,
+) -> ArcLengthPath:
+    """Path following by arc-length continuation (Riks/Crisfield): passes limit points and snap-backs.
+
+    Unknowns are the state and the load factor ``lam`` of the dead loads. Each step solves the equilibrium
+    together with the spherical constraint ``|dx|^2 + psi^2 dlam^2 = ds^2``, where ``dx`` collects the free
+    translational dofs' displacement over the step (model length units; rotations do not enter) and the load
+    factor is weighted by ``psi`` (default 0: cylindrical arc length, ``ds`` is a pure displacement length).
+    Each corrector iteration is Newton on the residual and the linearized constraint (two solves with one
+    tangent). The predictor is the tangent ``K^-1 f_ref``, its sign chosen so that it continues the previous
+    step's direction ``(dx, dlam)`` (positive dot product), not from the sign of the previous load increment,
+    so the path turns around limit points instead of going back. On failure ``ds`` is halved (down to
+    ``ds * ds_min_factor``); after success it is scaled by ``sqrt(target_iterations / iterations)`` within
+    ``[0.5, 2]`` and bounded by ``ds * ds_max_factor``.
+
+    **Arguments:** ``model``; ``ds`` (initial arc-length increment, model length units); ``max_steps``;
+    ``tangent``, ``linear_solver``, ``tol``, ``increment_tol``, ``max_iterations`` as in :func:`solve_static`
+    (the increment norm includes ``|dlam|``); ``max_load_factor`` (stop once ``|lam|`` reaches it); ``throw``.
+
+    **Returns:** an :class:`ArcLengthPath`.
+    """
+    if not isinstance(model, Model):
+        raise ValueError(f"arc_length expects a Model from Scene.build(), got {type(model).__name__}")
+    if not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if not isinstance(tangent, AbstractTangent):
+        raise ValueError(f"tangent must be a corojax tangent strategy (e.g. cj.AutodiffTangent()), got {tangent!r}")
+    ds_c = jnp.asarray(ds)
+    try:
+        ok = bool(ds_c > 0) and bool(jnp.isfinite(ds_c))
+    except jax.errors.ConcretizationTypeError:
+        ok = True
+    if not ok:
+        raise ValueError(f"ds must be a positive finite arc length, got {ds}")
+    if linear_solver is None:
+        linear_solver = default_solver()
+    path = _arc_length_jit(
+        model,
+        ds_c.astype(model.dtype),
+        max_steps,
+        tangent,
+        linear_solver,
+        float(tol),
+        float(increment_tol),
+        int(max_iterations),
+        int(target_iterations),
+        float(ds_min_factor),
+        float(ds_max_factor),
+        float(psi),
+        None if max_load_factor is None else float(max_load_factor),
+    )
+    if throw:
+        path = _raise_if_failed(path)
+    return path

@@ -166,3 +166,52 @@ def test_bad_input_at_build():
     sc.add_node([5.0, 0, 0])
     with pytest.raises(ValueError, match="node 3 is not connected"):
         sc.build()
+
+
+def test_euler_column_arc_length_reaches_critical_load():
+    """Load factor 1 is pi^2 EI / 4L^2; the path plateaus there (read at a lateral tip deflection of 0.1 L)."""
+    L = 1.0
+    model = scenes.euler_column(10, length=L, imperfection=1e-3).build()
+    path = cj.arc_length(model, ds=0.02 * L, max_steps=12)
+    lam = np.asarray(path.load_factor)
+    tip_x = np.asarray(path.x[:, -1, 0])
+    assert bool(np.all(np.asarray(path.converged)))
+    k = int(np.argmax(tip_x > 0.1 * L))
+    assert k > 0
+    lam_at = lam[k - 1] + (lam[k] - lam[k - 1]) * (0.1 * L - tip_x[k - 1]) / (tip_x[k] - tip_x[k - 1])
+    print(f"\neuler_column: load factor at tip deflection 0.1 L = {lam_at:.5f} (1 = pi^2 EI / 4 L^2)")
+    np.testing.assert_allclose(lam_at, 1.0, rtol=1e-2)
+    # Southwell: on the pre-buckling branch delta / lam is linear in delta with slope 1 / lam_cr
+    pre = tip_x < 0.06 * L
+    slope = np.polyfit(tip_x[pre], tip_x[pre] / lam[pre], 1)[0]
+    print(f"  Southwell estimate of the critical load factor: {1.0 / slope:.5f}")
+    np.testing.assert_allclose(1.0 / slope, 1.0, rtol=1e-2)
+
+
+def test_toggle_frame_arc_length_passes_limit_point():
+    model = scenes.toggle_frame(10).build()
+    path = cj.arc_length(model, ds=0.05, max_steps=14)
+    lam = np.asarray(path.load_factor)
+    apex = 5  # node ids run along the left half: 0 (support) .. 5 (apex)
+    z = np.asarray(path.x[:, apex, 2])
+    falls = np.nonzero(np.diff(lam) < 0)[0]
+    assert falls.size, lam
+    k_max = int(falls[0])  # the limit point: the first local maximum of the load factor
+    print(f"\ntoggle frame: limit load {100.0 * lam[k_max]:.2f} at apex deflection {float(model.x0[apex, 2]) - z[k_max]:.3f}")
+    # the load rises to a limit point, falls (snap-through), then rises again; the apex keeps moving down
+    assert k_max > 0
+    assert lam[-1] > lam[k_max]
+    assert np.all(np.diff(z) < 0)
+    assert z[-1] < 0.0 < float(model.x0[apex, 2])
+    # every path point is an equilibrium: the residual at (x_k, q_k, lam_k) is small
+    from corojax import assembly
+
+    f_ref = float(jnp.linalg.norm(assembly.external_force(model, model.q0, 1.0)))
+    for k in range(len(lam)):
+        r = assembly.residual(model, path.x[k], path.q[k], path.load_factor[k])
+        assert float(jnp.linalg.norm(r)) <= 1e-7 * f_ref
+    # the ascending branch agrees with load control at the same load factor
+    k = k_max - 1
+    sc = scenes.toggle_frame(10, load=100.0 * float(lam[k]))
+    res = cj.solve_static(sc.build(), steps=4)
+    np.testing.assert_allclose(np.asarray(res.x), np.asarray(path.x[k]), atol=1e-8)
