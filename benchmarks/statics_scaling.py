@@ -1,7 +1,6 @@
 """Cost of a full nonlinear static solve versus model size (compile time reported separately).
 
-Scene: a cantilever of N CR beam elements under a tip load that bends it by ~20% of its length (nonlinear
-regime, a few Newton iterations). For each N: build time, first call (trace + compile + run), then the median of
+Scene (``--structure``): a comb of 10-element cantilevers or a grillage, in the nonlinear regime (see ``build``). For each N: build time, first call (trace + compile + run), then the median of
 repeated calls with new load values (no recompilation), Newton iterations, and time per iteration.
 
     python benchmarks/statics_scaling.py [--sizes 10 100 1000 10000 100000] [--tangent crf] [--plot FILE]
@@ -29,14 +28,35 @@ import corojax as cj  # noqa: E402
 TANGENTS = {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}
 
 
-def build(n: int, load_scale: float):
-    L = 10.0
-    sec = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=1.0, height=1.0)
-    p = load_scale * 0.6 * 3.0 * float(sec.E * sec.Iz) / L**2  # linear deflection 0.6 L
+def build(n: int, load_scale: float, structure: str = "comb"):
+    """A model of about ``n`` elements.
+
+    ``comb``: ``n / 10`` cantilevers of 10 elements (length 1, section 0.05 x 0.05, E = 1e7), clamped side by side,
+    each with a tip load that bends it by ~30% of its length: the conditioning does not change with ``n``, so
+    every size needs the same Newton iterations and the time per iteration shows the cost of the kernels,
+    assembly and sparse solve alone. ``grid``: a square grillage of beams in the x-y plane (spacing 1), clamped
+    along x = 0, vertical loads on the opposite edge (a plate-like lattice; the sparse factorization has 2D fill).
+    """
+    sec = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=0.05, height=0.05)
+    EI = float(sec.E * sec.Iz)
     sc = cj.Scene()
-    ids = sc.add_beam_line([0.0, 0.0, 0.0], [L, 0.0, 0.0], n=n, section=sec)
-    sc.fix(ids[0])
-    sc.add_load(ids[-1], force=(0.0, 0.0, -p))
+    if structure == "comb":
+        for k in range(max(n // 10, 1)):
+            ids = sc.add_beam_line([0.0, 0.2 * k, 0.0], [1.0, 0.2 * k, 0.0], n=10, section=sec)
+            sc.fix(ids[0])
+            sc.add_load(ids[-1], force=(0.0, 0.0, -load_scale * 0.4 * 3.0 * EI))
+    else:
+        m = max(int(round((np.sqrt(1 + 2 * n) - 1) / 2)), 1)  # 2 m (m + 1) elements
+        ids = np.array([[sc.add_node([float(i), float(j), 0.0]) for j in range(m + 1)] for i in range(m + 1)])
+        for i in range(m + 1):
+            for j in range(m + 1):
+                if i < m:
+                    sc.add_beam(int(ids[i, j]), int(ids[i + 1, j]), sec)
+                if j < m:
+                    sc.add_beam(int(ids[i, j]), int(ids[i, j + 1]), sec)
+        for j in range(m + 1):
+            sc.fix(int(ids[0, j]))
+            sc.add_load(int(ids[m, j]), force=(0.0, 0.0, -load_scale * 0.1 * 3.0 * EI / m**2))
     return sc.build()
 
 
@@ -51,19 +71,19 @@ def machine() -> dict:
     }
 
 
-def run(n: int, tangent: str, repeats: int) -> dict:
+def run(n: int, tangent: str, repeats: int, structure: str, steps: int) -> dict:
     t0 = time.perf_counter()
-    model = build(n, 1.0)
+    model = build(n, 1.0, structure)
     t_build = time.perf_counter() - t0
     solver = cj.linalg.default_solver()
-    kwargs = dict(steps=1, tangent=TANGENTS[tangent], linear_solver=solver, throw=False)
+    kwargs = dict(steps=steps, tangent=TANGENTS[tangent], linear_solver=solver, throw=False)
     t0 = time.perf_counter()
     res = cj.solve_static(model, **kwargs)
     res.x.block_until_ready()
     t_first = time.perf_counter() - t0
     times, iters = [], []
     for k in range(repeats):
-        m = build(n, 1.0 + 0.01 * (k + 1))
+        m = build(n, 1.0 + 0.01 * (k + 1), structure)
         t0 = time.perf_counter()
         r = cj.solve_static(m, **kwargs)
         r.x.block_until_ready()
@@ -72,7 +92,10 @@ def run(n: int, tangent: str, repeats: int) -> dict:
     t_run = statistics.median(times)
     it = statistics.median(iters)
     return {
-        "elements": n,
+        "elements": model.beams.count,
+        "structure": structure,
+        "steps": steps,
+        "iterations_per_step": [int(i) for i in np.asarray(res.iterations)],
         "free_dofs": model.dofs.n_free,
         "tangent": tangent,
         "solver": type(solver).__name__,
@@ -83,7 +106,7 @@ def run(n: int, tangent: str, repeats: int) -> dict:
         "run_s_median": round(t_run, 4),
         "newton_iterations": it,
         "s_per_iteration": round(t_run / max(it, 1), 5),
-        "tip_deflection_over_L": float(model.x0[-1, 2] - res.x[-1, 2]) / 10.0,
+        "max_deflection": float(np.max(np.abs(np.asarray(res.x[:, 2] - model.x0[:, 2])))),
     }
 
 
@@ -92,10 +115,12 @@ def main():
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000, 100000])
     parser.add_argument("--tangent", choices=sorted(TANGENTS), default="autodiff")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--structure", choices=["comb", "grid"], default="comb")
+    parser.add_argument("--steps", type=int, default=2)
     parser.add_argument("--out", default=None, help="write the JSON here too")
     parser.add_argument("--plot", default=None, help="write a log-log plot (needs matplotlib)")
     args = parser.parse_args()
-    rows = [run(n, args.tangent, args.repeats) for n in args.sizes]
+    rows = [run(n, args.tangent, args.repeats, args.structure, args.steps) for n in args.sizes]
     big = [r for r in rows if r["elements"] >= 1000]
     exponent = None
     if len(big) >= 2:

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array
 
-from . import rotations as rot
 from .elements import beam as beam_element
 from .linalg import SparsityPattern
 from .model import DOF_NAMES, BeamGroup, DofMap, Model, StaticArray
@@ -33,16 +33,47 @@ def _concrete(value):
         return None
 
 
-def _vector(value, size: int, what: str):
-    v = jnp.asarray(value)
-    if not jnp.issubdtype(v.dtype, jnp.floating):
-        v = v.astype(jnp.result_type(float))
-    if v.shape != (size,):
-        raise ValueError(f"{what} must have shape ({size},), got {v.shape}")
-    c = _concrete(v)
-    if c is not None and not np.all(np.isfinite(c)):
-        raise ValueError(f"{what} must be finite, got {c}")
+def _floats(value, shape: tuple, what: str):
+    """``value`` as a float array of ``shape``: NumPy float64 when concrete (cheap to combine), else a JAX array."""
+    c = _concrete(value)
+    if c is not None:
+        if not np.issubdtype(c.dtype, np.number) or np.iscomplexobj(c):
+            raise ValueError(f"{what} must be real numbers, got {c!r}")
+        v = c.astype(c.dtype if np.issubdtype(c.dtype, np.floating) else np.float64)
+    else:
+        v = jnp.asarray(value)
+        if not jnp.issubdtype(v.dtype, jnp.floating):
+            v = v.astype(jnp.result_type(float))
+    if v.shape != shape:
+        raise ValueError(f"{what} must have shape {shape}, got {v.shape}")
+    if c is not None and not np.all(np.isfinite(v)):
+        raise ValueError(f"{what} must be finite, got {v}")
     return v
+
+
+def _vector(value, size: int, what: str):
+    return _floats(value, (size,), what)
+
+
+def _stack_blocks(blocks: list, dtype) -> Array:
+    """Concatenate row blocks (NumPy or JAX) into one JAX array of ``dtype`` with as few operations as possible."""
+    if all(isinstance(b, np.ndarray) for b in blocks):
+        return jnp.asarray(np.concatenate(blocks), dtype)
+    parts, pending = [], []
+    for b in blocks:
+        if isinstance(b, np.ndarray):
+            pending.append(b)
+            continue
+        if pending:
+            parts.append(jnp.asarray(np.concatenate(pending), dtype))
+            pending = []
+        parts.append(jnp.asarray(b, dtype))
+    if pending:
+        parts.append(jnp.asarray(np.concatenate(pending), dtype))
+    return jnp.concatenate(parts)
+
+
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 class Scene:
@@ -55,12 +86,16 @@ class Scene:
     sc.add_load(ids[-1], force=(0, 0, -1.0))
     model = sc.build()
     ```
+    Nodes and beams are stored in blocks (one per call), so building large scenes costs a few array operations,
+    not one per node.
     """
 
     def __init__(self):
-        self._x: list = []
-        self._q: list = []
-        self._beams: list[tuple[int, int, BeamSection, object]] = []
+        self._x_blocks: list = []  # (k, 3) blocks of node positions
+        self._q_blocks: list = []  # (k, 4) blocks of node quaternions
+        self._node_block: list[tuple[int, int]] = []  # node id -> (block, row)
+        self._beam_blocks: list[tuple[np.ndarray, BeamSection, object]] = []  # (conn (k, 2), section, up (3,))
+        self._n_beams = 0
         self._fixed: dict[int, set[int]] = {}
         self._loads: list[tuple[int, object, object]] = []
         self._gravity: list = []
@@ -68,19 +103,31 @@ class Scene:
     # ------------------------------------------------------------------ nodes
     @property
     def n_nodes(self) -> int:
-        return len(self._x)
+        return len(self._node_block)
 
     @property
     def n_beams(self) -> int:
-        return len(self._beams)
+        return self._n_beams
+
+    def _add_node_block(self, x, q=None) -> list[int]:
+        k = x.shape[0]
+        first = self.n_nodes
+        b = len(self._x_blocks)
+        self._x_blocks.append(x)
+        self._q_blocks.append(np.tile(_IDENTITY, (k, 1)) if q is None else q)
+        self._node_block.extend((b, r) for r in range(k))
+        return list(range(first, first + k))
+
+    def _position(self, node: int):
+        b, r = self._node_block[node]
+        return self._x_blocks[b][r]
 
     def add_node(self, x, q=None) -> int:
         """Add a rotational node at ``x`` (3,) with orientation ``q`` (4, unit, node frame to world; default
         identity). Returns its id."""
         xv = _vector(x, 3, f"position of node {self.n_nodes}")
-        if q is None:
-            qv = jnp.asarray([1.0, 0.0, 0.0, 0.0])
-        else:
+        qv = None
+        if q is not None:
             qv = _vector(q, 4, f"quaternion of node {self.n_nodes}")
             c = _concrete(qv)
             if c is not None and abs(float(np.linalg.norm(c)) - 1.0) > 1e-8:
@@ -88,9 +135,8 @@ class Scene:
                     f"quaternion of node {self.n_nodes} must be a unit quaternion (|q| = {np.linalg.norm(c):.6g});"
                     " normalise it"
                 )
-        self._x.append(xv)
-        self._q.append(qv)
-        return self.n_nodes - 1
+            qv = qv[None, :]
+        return self._add_node_block(xv[None, :], qv)[0]
 
     def _node_id(self, node, what: str) -> int:
         if isinstance(node, (bool, np.bool_)) or not isinstance(node, (int, np.integer)):
@@ -100,12 +146,21 @@ class Scene:
             raise ValueError(f"{what}: unknown node id {node} (the scene has {self.n_nodes} nodes)")
         return node
 
-    def _point_or_node(self, p, what: str) -> int:
-        if isinstance(p, (int, np.integer)) and not isinstance(p, (bool, np.bool_)):
-            return self._node_id(p, what)
-        return self.add_node(p)
+    @staticmethod
+    def _is_id(p) -> bool:
+        return isinstance(p, (int, np.integer)) and not isinstance(p, (bool, np.bool_))
 
     # ------------------------------------------------------------------ beams
+    def _add_beam_block(self, conn: np.ndarray, section: BeamSection, up, what: str) -> None:
+        if not isinstance(section, BeamSection):
+            raise ValueError(f"{what}: section must be a corojax.BeamSection, got {type(section).__name__}")
+        same = conn[:, 0] == conn[:, 1]
+        if np.any(same):
+            e = self._n_beams + int(np.argmax(same))
+            raise ValueError(f"beam {e} connects node {conn[same][0, 0]} to itself")
+        self._beam_blocks.append((conn, section, _vector(up, 3, f"up vector of {what}")))
+        self._n_beams += conn.shape[0]
+
     def add_beam(self, i: int, j: int, section: BeamSection, up=(0.0, 0.0, 1.0)) -> int:
         """Add a CR Euler-Bernoulli beam between nodes ``i`` and ``j``; local y points toward ``up`` (3,).
 
@@ -113,40 +168,37 @@ class Scene:
         e = self.n_beams
         i = self._node_id(i, f"beam {e}")
         j = self._node_id(j, f"beam {e}")
-        if i == j:
-            raise ValueError(f"beam {e} connects node {i} to itself")
-        if not isinstance(section, BeamSection):
-            raise ValueError(f"beam {e}: section must be a corojax.BeamSection, got {type(section).__name__}")
-        self._beams.append((i, j, section, _vector(up, 3, f"up vector of beam {e}")))
+        self._add_beam_block(np.array([[i, j]]), section, up, f"beam {e}")
         return e
 
     def add_beam_line(self, p0, p1, n: int = 1, *, section: BeamSection, up=(0.0, 0.0, 1.0)) -> list[int]:
         """``n`` equal beams on the segment ``p0 -> p1``; ``p0``/``p1`` are coordinates or existing node ids.
 
-        Returns the ``n + 1`` node ids along the line."""
-        if not isinstance(n, (int, np.integer)) or n < 1:
+        Returns the ``n + 1`` node ids along the line (numbered in order)."""
+        if not isinstance(n, (int, np.integer)) or isinstance(n, (bool, np.bool_)) or n < 1:
             raise ValueError(f"add_beam_line: n must be a positive integer, got {n!r}")
-        a = self._point_or_node(p0, "add_beam_line start")
-        if isinstance(p1, (int, np.integer)) and not isinstance(p1, (bool, np.bool_)):
-            b = self._node_id(p1, "add_beam_line end")
-            xb = self._x[b]
-        else:
-            b, xb = None, _vector(p1, 3, "add_beam_line end point")
-        xa = self._x[a]
-        ids = [a] + [self.add_node(xa + (k / n) * (xb - xa)) for k in range(1, n)]  # numbered along the line
+        a = self._node_id(p0, "add_beam_line start") if self._is_id(p0) else self.add_node(p0)
+        b = self._node_id(p1, "add_beam_line end") if self._is_id(p1) else None
+        xa = self._position(a)
+        xb = self._position(b) if b is not None else _vector(p1, 3, "add_beam_line end point")
+        ids = [a]
+        if n > 1:
+            t = (np.arange(1, n) / n)[:, None]
+            inner = xa[None, :] + t * (xb - xa)[None, :]
+            ids += self._add_node_block(inner)
         ids.append(self.add_node(xb) if b is None else b)
-        for i, j in zip(ids[:-1], ids[1:]):
-            self.add_beam(i, j, section, up)
+        self._add_beam_block(np.stack([ids[:-1], ids[1:]], axis=1), section, up, "add_beam_line")
         return ids
 
     def add_beam_polyline(self, points, *, section: BeamSection, up=(0.0, 0.0, 1.0)) -> list[int]:
         """One beam per segment of the polyline ``points`` (k, 3); returns the ``k`` node ids (arcs etc.)."""
-        pts = jnp.asarray(points)
-        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
-            raise ValueError(f"add_beam_polyline: points must have shape (k >= 2, 3), got {pts.shape}")
-        ids = [self.add_node(p) for p in pts]
-        for i, j in zip(ids[:-1], ids[1:]):
-            self.add_beam(i, j, section, up)
+        c = _concrete(points)
+        shape = np.shape(c) if c is not None else jnp.shape(points)
+        if len(shape) != 2 or shape[1] != 3 or shape[0] < 2:
+            raise ValueError(f"add_beam_polyline: points must have shape (k >= 2, 3), got {shape}")
+        pts = _floats(points, tuple(shape), "add_beam_polyline points")
+        ids = self._add_node_block(pts)
+        self._add_beam_block(np.stack([ids[:-1], ids[1:]], axis=1), section, up, "add_beam_polyline")
         return ids
 
     # ------------------------------------------------------------------ supports and loads
@@ -186,18 +238,14 @@ class Scene:
         if self.n_beams == 0:
             raise ValueError("the scene has no elements")
         n_nodes = self.n_nodes
-        X = jnp.stack([jnp.asarray(v, dtype) for v in self._x])
-        Q = jnp.stack([jnp.asarray(v, dtype) for v in self._q])
+        X = _stack_blocks(self._x_blocks, dtype)
+        Q = _stack_blocks(self._q_blocks, dtype)
         Xc = _concrete(X)
 
         beams = self._build_beams(X, Q, Xc, dtype)
         dofs = self._build_dofs(beams)
 
-        force = jnp.zeros((n_nodes, 3), dtype)
-        moment = jnp.zeros((n_nodes, 3), dtype)
-        for node, f, m in self._loads:
-            force = force.at[node].add(jnp.asarray(f, dtype))
-            moment = moment.at[node].add(jnp.asarray(m, dtype))
+        force, moment = self._build_loads(n_nodes, dtype)
         if self._gravity:
             g = sum(jnp.asarray(v, dtype) for v in self._gravity)
             sec = beams.section
@@ -207,16 +255,34 @@ class Scene:
             force = force.at[conn[:, 0]].add(weight).at[conn[:, 1]].add(weight)
 
         if Xc is not None:
-            extent = float(np.linalg.norm(Xc.max(axis=0) - Xc.min(axis=0)))
-            length_scale = jnp.asarray(extent, dtype)
+            length_scale = jnp.asarray(float(np.linalg.norm(Xc.max(axis=0) - Xc.min(axis=0))), dtype)
         else:
             length_scale = jnp.linalg.norm(jnp.max(X, axis=0) - jnp.min(X, axis=0))
         length_scale = jnp.maximum(length_scale, jnp.max(beams.reference.length))
         return Model(x0=X, q0=Q, beams=beams, force=force, moment=moment, dofs=dofs, length_scale=length_scale)
 
+    def _build_loads(self, n_nodes: int, dtype):
+        force_np = np.zeros((n_nodes, 3))
+        moment_np = np.zeros((n_nodes, 3))
+        traced = []
+        for node, f, m in self._loads:
+            if isinstance(f, np.ndarray) and isinstance(m, np.ndarray):
+                force_np[node] += f
+                moment_np[node] += m
+            else:
+                traced.append((node, f, m))
+        force = jnp.asarray(force_np, dtype)
+        moment = jnp.asarray(moment_np, dtype)
+        for node, f, m in traced:
+            force = force.at[node].add(jnp.asarray(f, dtype))
+            moment = moment.at[node].add(jnp.asarray(m, dtype))
+        return force, moment
+
     def _build_beams(self, X, Q, Xc, dtype) -> BeamGroup:
-        conn = np.asarray([(i, j) for i, j, _, _ in self._beams], dtype=np.int64)
-        ups = jnp.stack([jnp.asarray(up, dtype) for _, _, _, up in self._beams])
+        conn = np.concatenate([c for c, _, _ in self._beam_blocks]).astype(np.int64)
+        counts = [c.shape[0] for c, _, _ in self._beam_blocks]
+        ups = _stack_blocks([np.broadcast_to(u, (k, 3)) if isinstance(u, np.ndarray) else jnp.broadcast_to(u, (k, 3))
+                             for k, (_, _, u) in zip(counts, self._beam_blocks)], dtype)
         upc = _concrete(ups)
         if Xc is not None:
             chords = Xc[conn[:, 1]] - Xc[conn[:, 0]]
@@ -236,19 +302,23 @@ class Scene:
                         " axis (or zero); choose an up vector that is not along the beam"
                     )
         section_fields = {}
+        first = np.cumsum([0] + counts[:-1])
         for name in _SECTION_FIELDS:
-            values = [jnp.asarray(getattr(sec, name), dtype) for _, _, sec, _ in self._beams]
-            for e, v in enumerate(values):
-                if v.shape != ():
-                    raise ValueError(f"beam {e}: section constant {name} must be a scalar, got shape {v.shape}")
-            stacked = jnp.stack(values)
-            c = _concrete(stacked)
-            if c is not None:
-                bad = ~np.isfinite(c) | ((c < 0) if name == "density" else (c <= 0))
-                for e in np.nonzero(bad)[0]:
-                    need = "finite and >= 0" if name == "density" else "finite and > 0"
-                    raise ValueError(f"beam {e}: section constant {name} = {c[e]} must be {need}")
-            section_fields[name] = stacked
+            blocks = []
+            for (k, (_, sec, _)), e0 in zip(zip(counts, self._beam_blocks), first):
+                v = getattr(sec, name)
+                if jnp.shape(v) != ():
+                    raise ValueError(f"beam {e0}: section constant {name} must be a scalar, got shape {jnp.shape(v)}")
+                c = _concrete(v)
+                if c is not None:
+                    bad = not np.isfinite(c) or (c < 0 if name == "density" else c <= 0)
+                    if bad:
+                        need = "finite and >= 0" if name == "density" else "finite and > 0"
+                        raise ValueError(f"beam {e0}: section constant {name} = {c} must be {need}")
+                    blocks.append(np.full((k,), float(c)))
+                else:
+                    blocks.append(jnp.broadcast_to(v, (k,)))
+            section_fields[name] = _stack_blocks(blocks, dtype)
         section = BeamSection(**section_fields)
         reference = jax.vmap(beam_element.beam_reference)(X[conn[:, 0]], X[conn[:, 1]], Q[conn[:, 0]], Q[conn[:, 1]], ups)
         return BeamGroup(nodes=StaticArray(conn), reference=reference, section=section)

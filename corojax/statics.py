@@ -169,6 +169,11 @@ class _Newton(eqx.Module):
             status = RESULTS.where(singular, RESULTS.singular_tangent, RESULTS.successful)
             status = RESULTS.where(~singular & ~jnp.isfinite(rnt), RESULTS.nonfinite_residual, status)
             it = it + 1
+            # give up early on an attempt that is going nowhere: still above the starting residual after
+            # max(8, max_iterations // 3) iterations (a converging attempt is far below it by then); the caller
+            # then cuts the load increment back
+            diverging = (it >= max(8, self.max_iterations // 3)) & (rnt >= hist[0])
+            status = RESULTS.where((status == RESULTS.successful) & diverging, RESULTS.newton_failed, status)
             hist = hist.at[it].set(rnt)
             keep = status == RESULTS.successful
             x = jnp.where(keep, xt, x)

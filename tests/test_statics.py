@@ -215,3 +215,12 @@ def test_toggle_frame_arc_length_passes_limit_point():
     sc = scenes.toggle_frame(10, load=100.0 * float(lam[k]))
     res = cj.solve_static(sc.build(), steps=4)
     np.testing.assert_allclose(np.asarray(res.x), np.asarray(path.x[k]), atol=1e-8)
+
+
+def test_sparse_and_dense_solvers_give_the_same_equilibrium():
+    model = scenes.bend_45(8, load=600.0).build()
+    dense = cj.solve_static(model, steps=3, linear_solver=cj.Dense())
+    sparse = cj.solve_static(model, steps=3, linear_solver=cj.SparseDirect())
+    np.testing.assert_allclose(np.asarray(sparse.x), np.asarray(dense.x), rtol=0, atol=1e-10 * 100.0)
+    np.testing.assert_allclose(np.asarray(sparse.q), np.asarray(dense.q), rtol=0, atol=1e-10)
+    assert np.asarray(sparse.iterations).tolist() == np.asarray(dense.iterations).tolist()
