@@ -92,7 +92,7 @@ def main(argv=None) -> int:
                 print(f"{name:24s} {(fn.__doc__ or '').strip().splitlines()[0]}")
             return 0
         return _run(args)
-    except ValueError as err:
+    except (ValueError, ImportError) as err:
         print(f"corojax: error: {err}", file=sys.stderr)
         return 2
 

@@ -45,6 +45,27 @@ class SolverError(RuntimeError):
         self.result = result
 
 
+class _Outcome(eqx.Module):
+    """Results carrying a ``status``: ``message`` is its text, ``success`` whether it is ``successful``."""
+
+    status: eqx.AbstractVar[RESULTS]
+
+    @property
+    def message(self) -> str:
+        return RESULTS[self.status]
+
+    @property
+    def success(self):
+        return self.status == RESULTS.successful
+
+
+def _force_scale(model: Model) -> Array:
+    """Norm of the reference load on the free dofs (at load factor 1), or 1 when there is no load."""
+    f_ref = assembly.external_force(model, model.q0, jnp.asarray(1.0, model.dtype))[model.dofs.free.array]
+    f_norm = jnp.linalg.norm(f_ref)
+    return jnp.where(f_norm > 0.0, f_norm, jnp.ones_like(f_norm))
+
+
 class StaticPath(eqx.Module):
     """Converged states at the requested load levels ``k / steps`` (NaN-free; unreached steps repeat the last
     converged state and have ``converged = False``)."""
@@ -54,7 +75,7 @@ class StaticPath(eqx.Module):
     q: Float[Array, "steps nodes 4"]
 
 
-class StaticResult(eqx.Module):
+class StaticResult(_Outcome):
     """Result of :func:`solve_static`.
 
     **Fields:**
@@ -78,14 +99,6 @@ class StaticResult(eqx.Module):
     residual_norms: Float[Array, "steps iters"]
     status: RESULTS
     path: StaticPath
-
-    @property
-    def message(self) -> str:
-        return RESULTS[self.status]
-
-    @property
-    def success(self):
-        return self.status == RESULTS.successful
 
 
 def _increment_norm(model: Model, du: Array) -> Array:
@@ -200,9 +213,7 @@ def _solve_static(
     dtype = model.x0.dtype
     newton = _Newton(tangent, linear_solver, tol, increment_tol, max_iterations, line_search_steps)
     solver_state = linear_solver.init(model.dofs.pattern())
-    f_ref = assembly.external_force(model, model.q0, jnp.asarray(1.0, dtype))[model.dofs.free.array]
-    f_norm = jnp.linalg.norm(f_ref)
-    force_scale = jnp.where(f_norm > 0.0, f_norm, jnp.ones_like(f_norm))
+    force_scale = _force_scale(model)
     nominal = 1.0 / steps
 
     def level(carry, target):
@@ -331,7 +342,7 @@ def _raise_if_failed(result):
 # arc-length continuation
 
 
-class ArcLengthPath(eqx.Module):
+class ArcLengthPath(_Outcome):
     """Equilibrium path of :func:`arc_length` (``max_steps`` rows; rows past ``n_steps`` repeat the last state).
 
     **Fields:** ``load_factor`` ``(steps,)``, ``x`` ``(steps, n_nodes, 3)``, ``q`` ``(steps, n_nodes, 4)``,
@@ -347,14 +358,6 @@ class ArcLengthPath(eqx.Module):
     arc_length: Float[Array, " steps"]
     n_steps: Int[Array, ""]
     status: RESULTS
-
-    @property
-    def message(self) -> str:
-        return RESULTS[self.status]
-
-    @property
-    def success(self):
-        return self.status == RESULTS.successful
 
 
 def _translation_mask(model: Model) -> Array:
@@ -382,8 +385,7 @@ def _arc_length(
     state = linear_solver.init(model.dofs.pattern())
     mask = _translation_mask(model)
     free = model.dofs.free.array
-    f_norm = jnp.linalg.norm(assembly.external_force(model, model.q0, jnp.asarray(1.0, dtype))[free])
-    force_scale = jnp.where(f_norm > 0.0, f_norm, jnp.ones_like(f_norm))
+    force_scale = _force_scale(model)
     roundoff = 100.0 * jnp.finfo(dtype).eps
     ds = jnp.asarray(ds, dtype)
     ds_min, ds_max = ds * ds_min_factor, ds * ds_max_factor
