@@ -298,7 +298,9 @@ def solve_static(
       ``s(alpha) = du . r(x + alpha du)``, used when the full step overshoots by ``s(1) > |s(0)| / 2``). Off (0)
       by default: with the exact tangent the full Newton step converges faster on CR beams, whose first
       iteration of a large load step typically overshoots in the axial dofs and then converges quadratically
-      (measured: end-moment roll-up 8 vs 12 iterations per step, 45-degree bend 6 vs 9-23).
+      (measured: end-moment roll-up 8 vs 12 iterations per step; 45-degree bend in 4 steps 6 per step vs
+      153, 67, 44, 12 with the line search, ``tests/test_statics.py``). It is there for problems where full steps
+      diverge; it has not been shown to help any canonical scene.
     - ``throw``: raise :class:`SolverError` (carrying the result) when the solve fails; with ``False`` the
       failure is only reported in ``status`` (use this under ``vmap``).
 

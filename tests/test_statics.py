@@ -224,3 +224,12 @@ def test_sparse_and_dense_solvers_give_the_same_equilibrium():
     np.testing.assert_allclose(np.asarray(sparse.x), np.asarray(dense.x), rtol=0, atol=1e-10 * 100.0)
     np.testing.assert_allclose(np.asarray(sparse.q), np.asarray(dense.q), rtol=0, atol=1e-10)
     assert np.asarray(sparse.iterations).tolist() == np.asarray(dense.iterations).tolist()
+
+
+def test_line_search_option_reaches_the_same_equilibrium():
+    model = scenes.bend_45(8, load=600.0).build()
+    plain = cj.solve_static(model, steps=4)
+    searched = cj.solve_static(model, steps=4, line_search_steps=4)
+    np.testing.assert_allclose(np.asarray(searched.x), np.asarray(plain.x), atol=1e-8)
+    print(f"\nbend_45 iterations per step: full Newton {np.asarray(plain.iterations).tolist()}, "
+          f"with the energy line search {np.asarray(searched.iterations).tolist()}")
