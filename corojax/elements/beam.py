@@ -343,3 +343,64 @@ def energy_gradient(x: Positions, q: Quaternions, ref: BeamReference, section: B
         return strain_energy(*apply_increment(x, q, du), ref, section)
 
     return jax.grad(energy)(jnp.zeros(12, dtype=x.dtype))
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# inertia (element axes; the dynamics issue maps them to node frames)
+
+
+def _hermite_mass_basis(v, t, v2, t2, sign):
+    """``rho A L / 420`` Hermite translational mass and ``rho I / (30 L)`` rotary-inertia patterns on (v, t, v2, t2)."""
+    s = sign
+    trans = {(v, v): (156.0, 0), (v2, v2): (156.0, 0), (v, v2): (54.0, 0), (v, t): (22.0 * s, 1), (v, t2): (-13.0 * s, 1),
+             (t, v2): (13.0 * s, 1), (v2, t2): (-22.0 * s, 1), (t, t): (4.0, 2), (t2, t2): (4.0, 2), (t, t2): (-3.0, 2)}
+    rot_ = {(v, v): (36.0, 0), (v2, v2): (36.0, 0), (v, v2): (-36.0, 0), (v, t): (3.0 * s, 1), (v, t2): (3.0 * s, 1),
+            (t, v2): (-3.0 * s, 1), (v2, t2): (-3.0 * s, 1), (t, t): (4.0, 2), (t2, t2): (4.0, 2), (t, t2): (-1.0, 2)}
+
+    def split(entries):
+        # returns the parts multiplying L^0, L^1, L^2
+        return [_basis({k: val for k, (val, p) in entries.items() if p == power}) for power in range(3)]
+
+    return split(trans), split(rot_)
+
+
+_MY_T, _MY_R = _hermite_mass_basis(1, 5, 7, 11, +1.0)  # deflection v along local y, rotation theta_z
+_MZ_T, _MZ_R = _hermite_mass_basis(2, 4, 8, 10, -1.0)  # deflection w along local z, rotation theta_y
+_M_AXIAL = _basis({(0, 0): 2.0, (6, 6): 2.0, (0, 6): 1.0})
+_M_TORSION = _basis({(3, 3): 2.0, (9, 9): 2.0, (3, 9): 1.0})
+
+
+def consistent_mass(ref: BeamReference, section: BeamSection) -> Matrix12:
+    """Consistent 12x12 mass in element axes (rest length ``L``), same dof order as :func:`local_stiffness`.
+
+    Axial and torsion: linear shape functions (``rho A L / 6 [2 1; 1 2]``, ``rho (Iy + Iz) L / 6 [2 1; 1 2]``);
+    bending: cubic Hermite translational mass ``rho A L / 420 [...]`` plus the section's rotary inertia
+    ``rho I / (30 L) [...]`` (Rayleigh beam: ``I = Iz`` for deflection along y, ``Iy`` along z). No artificial
+    factors.
+    """
+    L = ref.length
+    rho = section.density
+    mA = rho * section.A
+    dtype = jnp.result_type(L, mA)
+
+    def c(b):
+        return jnp.asarray(b, dtype)
+
+    M = mA * L / 6.0 * c(_M_AXIAL) + rho * (section.Iy + section.Iz) * L / 6.0 * c(_M_TORSION)
+    for trans, rotary, inertia in ((_MY_T, _MY_R, section.Iz), (_MZ_T, _MZ_R, section.Iy)):
+        M = M + mA * L / 420.0 * (c(trans[0]) + L * c(trans[1]) + L**2 * c(trans[2]))
+        M = M + rho * inertia / (30.0 * L) * (c(rotary[0]) + L * c(rotary[1]) + L**2 * c(rotary[2]))
+    return M
+
+
+def lumped_mass(ref: BeamReference, section: BeamSection) -> Float[Array, "12"]:
+    """Diagonal lumped mass in element axes (12,): half the element at each node.
+
+    Translations ``rho A L / 2``; rotations ``rho (Iy + Iz) L / 2`` about the axis, ``rho Iy L / 2`` about y and
+    ``rho Iz L / 2`` about z (the section's own rotary inertia; Chrono's artificial 1/500 factor is not used).
+    """
+    half = 0.5 * section.density * ref.length
+    node = jnp.stack(
+        [half * section.A] * 3 + [half * (section.Iy + section.Iz), half * section.Iy, half * section.Iz]
+    )
+    return jnp.concatenate([node, node])
