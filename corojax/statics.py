@@ -101,6 +101,13 @@ class StaticResult(_Outcome):
     path: StaticPath
 
 
+def _converged(rn, dn, force_scale, tol: float, increment_tol: float):
+    """Residual below ``tol * force_scale``, or increment at the round-off level (the residual of stiff members
+    under small loads cannot go below eps * stiffness * coordinates), AND increment below ``increment_tol``."""
+    roundoff = 100.0 * jnp.finfo(jnp.result_type(rn)).eps
+    return ((rn <= tol * force_scale) | (dn <= roundoff)) & (dn <= increment_tol)
+
+
 def _increment_norm(model: Model, du: Array) -> Array:
     """Scaled max-norm of a free-dof increment: translations over the model length, rotations in radians."""
     per_node = assembly.expand_free(model, du)
@@ -126,12 +133,8 @@ class _Newton(eqx.Module):
         hist0 = jnp.full((n_hist,), jnp.nan, dtype).at[0].set(jnp.linalg.norm(r0))
         init = (x, q, r0, jnp.asarray(jnp.inf, dtype), jnp.asarray(0), jnp.asarray(False), RESULTS.successful, hist0)
 
-        roundoff = 100.0 * jnp.finfo(dtype).eps
-
         def converged(rn, dn):
-            # a residual below tol, or an increment at the round-off level (the residual of stiff members under
-            # small loads cannot go below eps * stiffness * coordinates, whatever the iteration does)
-            return ((rn <= self.tol * force_scale) | (dn <= roundoff)) & (dn <= self.increment_tol)
+            return _converged(rn, dn, force_scale, self.tol, self.increment_tol)
 
         def cond(carry):
             _, _, r, dn, it, done, status, _ = carry
@@ -388,7 +391,6 @@ def _arc_length(
     mask = _translation_mask(model)
     free = model.dofs.free.array
     force_scale = _force_scale(model)
-    roundoff = 100.0 * jnp.finfo(dtype).eps
     ds = jnp.asarray(ds, dtype)
     ds_min, ds_max = ds * ds_min_factor, ds * ds_max_factor
 
@@ -417,8 +419,7 @@ def _arc_length(
             return (~done) & (~bad) & (it < max_iterations)
 
         def body(c):
-            x, q, lam, it, _, _ = c
-            r = assembly.residual(model, x, q, lam)
+            x, q, lam, r, it, _, _ = c
             a, b = solve_two(x, q, lam, r)
             dx = translations(x) - base
             dl = lam - lam0
@@ -430,14 +431,16 @@ def _arc_length(
             dlam = jnp.where(bad, 0.0, dlam)
             x, q = assembly.apply_increment(model, x, q, du)
             lam = lam + dlam
-            rn = jnp.linalg.norm(assembly.residual(model, x, q, lam))
+            r = assembly.residual(model, x, q, lam)
+            rn = jnp.linalg.norm(r)
             dn = jnp.maximum(_increment_norm(model, du), jnp.abs(dlam))
-            done = ((rn <= tol * force_scale) | (dn <= roundoff)) & (dn <= increment_tol)
+            done = _converged(rn, dn, force_scale, tol, increment_tol)
             bad = bad | ~jnp.isfinite(rn)
-            return x, q, lam, it + 1, done, bad
+            return x, q, lam, r, it + 1, done, bad
 
-        x, q, lam, it, done, bad = jax.lax.while_loop(
-            cond, body, (x, q, lam, jnp.asarray(0), jnp.asarray(False), jnp.asarray(False))
+        r = assembly.residual(model, x, q, lam)
+        x, q, lam, _, it, done, bad = jax.lax.while_loop(
+            cond, body, (x, q, lam, r, jnp.asarray(0), jnp.asarray(False), jnp.asarray(False))
         )
         dx = translations(x) - base
         return x, q, lam, it, done & ~bad, jnp.concatenate([dx, jnp.stack([lam - lam0])]), bad
