@@ -8,7 +8,20 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import assembly, elements, linalg, rotations, scenes  # noqa: E402
+from . import assembly, dynamics, elements, linalg, rotations, scenes  # noqa: E402
+from .dynamics import (  # noqa: E402
+    HHT,
+    AbstractIntegrator,
+    AbstractMass,
+    ConsistentMass,
+    LumpedMass,
+    Modes,
+    RayleighDamping,
+    TimeTable,
+    Trajectory,
+    modes,
+    simulate,
+)
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
 from .model import Model  # noqa: E402
 from .scene import Scene  # noqa: E402
@@ -19,6 +32,18 @@ from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, SymmetricCRF
 __version__ = "0.1.0"
 
 __all__ = [
+    "dynamics",
+    "simulate",
+    "modes",
+    "Trajectory",
+    "TimeTable",
+    "RayleighDamping",
+    "Modes",
+    "LumpedMass",
+    "ConsistentMass",
+    "AbstractMass",
+    "AbstractIntegrator",
+    "HHT",
     "AbstractTangent",
     "ArcLengthPath",
     "AutoSolver",

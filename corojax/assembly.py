@@ -24,6 +24,8 @@ __all__ = [
     "beam_forces",
     "internal_force",
     "external_force",
+    "node_mass",
+    "weight",
     "residual",
     "tangent_values",
     "apply_increment",
@@ -51,10 +53,29 @@ def internal_force(model: Model, x: Positions, q: Quaternions) -> Float[Array, "
     return f.at[model.dofs.beam_dofs.array.reshape(-1)].add(beam_forces(model, x, q).reshape(-1))
 
 
-def external_force(model: Model, q: Quaternions, load_factor) -> Float[Array, " dofs"]:
-    """Dead loads at ``load_factor`` on all dofs: world forces, world moments rotated into node frames."""
+def node_mass(model: Model) -> Float[Array, " nodes"]:
+    """Translational mass at each node: half of every attached beam (``rho A L0 / 2``) plus point masses."""
+    m = model.point_mass
+    if model.beams is not None:
+        sec = model.beams.section
+        half = 0.5 * sec.density * sec.A * model.beams.reference.length
+        conn = model.beams.nodes.array
+        m = m.at[conn[:, 0]].add(half).at[conn[:, 1]].add(half)
+    return m
+
+
+def weight(model: Model) -> Float[Array, "nodes 3"]:
+    """Nodal weights in world axes, ``node_mass * gravity`` (zero without gravity), ``(n_nodes, 3)``."""
+    return node_mass(model)[:, None] * model.gravity[None, :]
+
+
+def external_force(model: Model, q: Quaternions, load_factor, gravity_factor=None) -> Float[Array, " dofs"]:
+    """Dead loads on all dofs: world forces, world moments rotated into node frames, scaled by ``load_factor``,
+    plus the weight scaled by ``gravity_factor`` (default: the load factor, as in statics)."""
+    gravity_factor = load_factor if gravity_factor is None else gravity_factor
     m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
-    return load_factor * jnp.concatenate([model.force, m_node], axis=1).reshape(-1)
+    force = load_factor * model.force + gravity_factor * weight(model)
+    return jnp.concatenate([force, load_factor * m_node], axis=1).reshape(-1)
 
 
 def residual(model: Model, x: Positions, q: Quaternions, load_factor) -> Float[Array, " free"]:

@@ -81,6 +81,8 @@ class DofMap(eqx.Module):
     beam_slots: StaticArray = eqx.field(static=True)  # their slot in the sparse pattern
     node_rot_entries: StaticArray = eqx.field(static=True)  # flat ids (node*9 + a*3 + b) of free rot-rot entries
     node_rot_slots: StaticArray = eqx.field(static=True)
+    node_entries: StaticArray = eqx.field(static=True)  # flat ids (node*36 + a*6 + b) of free-free node-block entries
+    node_slots: StaticArray = eqx.field(static=True)
     pattern_rows: StaticArray = eqx.field(static=True)  # (nnz,) unique COO pattern on free dofs
     pattern_cols: StaticArray = eqx.field(static=True)
 
@@ -106,8 +108,14 @@ class Model(eqx.Module):
     - ``x0``: ``(n_nodes, 3)`` reference positions (world).
     - ``q0``: ``(n_nodes, 4)`` reference node quaternions (node frame to world, scalar first).
     - ``beams``: :class:`BeamGroup` or ``None`` when the scene has no beams.
-    - ``force``: ``(n_nodes, 3)`` dead nodal forces in world axes at load factor 1 (gravity included).
+    - ``force``: ``(n_nodes, 3)`` dead nodal forces in world axes at load factor 1 (gravity not included).
     - ``moment``: ``(n_nodes, 3)`` dead nodal moments in world axes at load factor 1.
+    - ``gravity``: ``(3,)`` gravity acceleration in world axes (zero without ``add_gravity``); the weight of the
+      beams (half of each element to each end node) and of the point masses, :func:`corojax.assembly.weight`.
+    - ``point_mass``: ``(n_nodes,)`` point masses added by ``Scene.add_mass``.
+    - ``point_inertia``: ``(n_nodes, 3, 3)`` their rotary inertia tensors in node axes.
+    - ``v0``: ``(n_nodes, 3)`` initial velocities (world axes), ``w0``: ``(n_nodes, 3)`` initial angular
+      velocities (node axes), from ``Scene.set_velocity`` (zero by default).
     - ``dofs``: :class:`DofMap` (static numbering, eliminated supports, sparsity pattern).
     - ``length_scale``: characteristic length (diagonal of the bounding box), used by tolerances.
     """
@@ -117,6 +125,11 @@ class Model(eqx.Module):
     beams: BeamGroup | None
     force: Float[Array, "nodes 3"]
     moment: Float[Array, "nodes 3"]
+    gravity: Float[Array, "3"]
+    point_mass: Float[Array, " nodes"]
+    point_inertia: Float[Array, "nodes 3 3"]
+    v0: Float[Array, "nodes 3"]
+    w0: Float[Array, "nodes 3"]
     dofs: DofMap
     length_scale: Float[Array, ""]
 

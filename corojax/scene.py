@@ -99,6 +99,8 @@ class Scene:
         self._fixed: dict[int, set[int]] = {}
         self._loads: list[tuple[int, object, object]] = []
         self._gravity: list = []
+        self._masses: list[tuple[int, object, object]] = []  # (node, mass, inertia (3, 3) node axes)
+        self._velocities: dict[int, tuple[object, object]] = {}  # node -> (v world, w node axes)
 
     # ------------------------------------------------------------------ nodes
     @property
@@ -223,9 +225,58 @@ class Scene:
         )
 
     def add_gravity(self, g=(0.0, 0.0, -9.81)) -> None:
-        """Gravity acceleration (3,) in world axes; beam weight lumped half to each end node, scaled by the load
-        factor."""
+        """Gravity acceleration (3,) in world axes, acting on the beams (half of each element's weight at each end
+        node) and on the point masses. Statics scale the weight by the load factor; dynamics apply it in full at
+        every time (it is not scaled by a time function)."""
         self._gravity.append(_vector(g, 3, "gravity"))
+
+    def add_mass(self, node: int, mass, inertia=None) -> None:
+        """Point mass (kg) at ``node`` with an optional rotary inertia in node axes: ``(3,)`` principal moments or a
+        symmetric ``(3, 3)`` tensor (kg m^2). Adds to the beams' own mass in dynamics and to the weight."""
+        node = self._node_id(node, "add_mass")
+        m = _floats(mass, (), f"mass at node {node}")
+        mc = _concrete(m)
+        if mc is not None and mc < 0:
+            raise ValueError(f"mass at node {node} must be >= 0, got {mc}")
+        if inertia is None:
+            J = np.zeros((3, 3))
+        else:
+            shape = np.shape(inertia) if _concrete(inertia) is not None else jnp.shape(inertia)
+            if tuple(shape) == (3,):
+                v = _vector(inertia, 3, f"inertia at node {node}")
+                J = np.diag(v) if isinstance(v, np.ndarray) else jnp.diag(v)
+            else:
+                J = _floats(inertia, (3, 3), f"inertia at node {node}")
+            Jc = _concrete(J)
+            if Jc is not None:
+                if not np.allclose(Jc, Jc.T, rtol=1e-12, atol=1e-300):
+                    raise ValueError(f"inertia at node {node} must be symmetric, got {Jc}")
+                if np.min(np.linalg.eigvalsh(0.5 * (Jc + Jc.T))) < -1e-12 * max(np.abs(Jc).max(), 1e-300):
+                    raise ValueError(f"inertia at node {node} must be positive semi-definite, got {Jc}")
+        self._masses.append((node, m, J))
+
+    def set_velocity(self, node: int, v=(0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0)) -> None:
+        """Initial velocity of ``node`` for dynamics: ``v`` (3,) in world axes, angular velocity ``w`` (3,) in the
+        node's own axes (world axes for default node frames at rest). Replaces an earlier call for the node."""
+        node = self._node_id(node, "set_velocity")
+        self._velocities[node] = (_vector(v, 3, f"velocity of node {node}"), _vector(w, 3, f"angular velocity of node {node}"))
+
+    def set_rigid_velocity(self, velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), center=(0.0, 0.0, 0.0)) -> None:
+        """Initial velocity of a rigid motion for every node present now: ``v_i = velocity + omega x (x_i - center)``
+        and ``w_i = R_i^T omega`` (``omega`` in world axes)."""
+        vel = _vector(velocity, 3, "velocity")
+        omega = _vector(angular_velocity, 3, "angular velocity")
+        c = _vector(center, 3, "center")
+        X = _stack_blocks(self._x_blocks, jnp.float64)
+        Q = _stack_blocks(self._q_blocks, jnp.float64)
+        from . import rotations as rot
+
+        v_all = jnp.asarray(vel) + jnp.cross(jnp.asarray(omega), X - jnp.asarray(c))
+        w_all = jax.vmap(lambda q: rot.quat_rotate(rot.quat_conj(q), jnp.asarray(omega, Q.dtype)))(Q)
+        concrete = all(_concrete(a) is not None for a in (vel, omega, c)) and _concrete(X) is not None
+        for i in range(self.n_nodes):
+            vi, wi = (np.asarray(v_all[i]), np.asarray(w_all[i])) if concrete else (v_all[i], w_all[i])
+            self._velocities[i] = (vi, wi)
 
     # ------------------------------------------------------------------ build
     def build(self, dtype=None) -> Model:
@@ -246,20 +297,52 @@ class Scene:
         dofs = self._build_dofs(beams)
 
         force, moment = self._build_loads(n_nodes, dtype)
-        if self._gravity:
-            g = sum(jnp.asarray(v, dtype) for v in self._gravity)
-            sec = beams.section
-            half_mass = 0.5 * sec.density * sec.A * beams.reference.length  # (e,)
-            conn = beams.nodes.array
-            weight = half_mass[:, None] * g[None, :]
-            force = force.at[conn[:, 0]].add(weight).at[conn[:, 1]].add(weight)
+        gravity = sum((jnp.asarray(v, dtype) for v in self._gravity), jnp.zeros(3, dtype))
+        point_mass, point_inertia = self._build_masses(n_nodes, dtype)
+        v0, w0 = self._build_velocities(n_nodes, dtype)
 
         if Xc is not None:
             length_scale = jnp.asarray(float(np.linalg.norm(Xc.max(axis=0) - Xc.min(axis=0))), dtype)
         else:
             length_scale = jnp.linalg.norm(jnp.max(X, axis=0) - jnp.min(X, axis=0))
         length_scale = jnp.maximum(length_scale, jnp.max(beams.reference.length))
-        return Model(x0=X, q0=Q, beams=beams, force=force, moment=moment, dofs=dofs, length_scale=length_scale)
+        return Model(
+            x0=X,
+            q0=Q,
+            beams=beams,
+            force=force,
+            moment=moment,
+            gravity=gravity,
+            point_mass=point_mass,
+            point_inertia=point_inertia,
+            v0=v0,
+            w0=w0,
+            dofs=dofs,
+            length_scale=length_scale,
+        )
+
+    def _build_masses(self, n_nodes: int, dtype):
+        mass = jnp.zeros((n_nodes,), dtype)
+        inertia = jnp.zeros((n_nodes, 3, 3), dtype)
+        for node, m, J in self._masses:
+            mass = mass.at[node].add(jnp.asarray(m, dtype))
+            inertia = inertia.at[node].add(jnp.asarray(J, dtype))
+        return mass, inertia
+
+    def _build_velocities(self, n_nodes: int, dtype):
+        v = np.zeros((n_nodes, 3))
+        w = np.zeros((n_nodes, 3))
+        traced = []
+        for node, (vi, wi) in self._velocities.items():
+            if isinstance(vi, np.ndarray) and isinstance(wi, np.ndarray):
+                v[node], w[node] = vi, wi
+            else:
+                traced.append((node, vi, wi))
+        v, w = jnp.asarray(v, dtype), jnp.asarray(w, dtype)
+        for node, vi, wi in traced:
+            v = v.at[node].set(jnp.asarray(vi, dtype))
+            w = w.at[node].set(jnp.asarray(wi, dtype))
+        return v, w
 
     def _build_loads(self, n_nodes: int, dtype):
         force_np = np.zeros((n_nodes, 3))
@@ -347,8 +430,11 @@ class Scene:
         # rotation-rotation blocks of every node (stiffness of dead world moments expressed in node frames)
         node_rot = g2f.reshape(n_nodes, 6)[:, 3:]
         n_idx, c_idx, d_idx = np.nonzero((node_rot[:, :, None] >= 0) & (node_rot[:, None, :] >= 0))
-        rows = np.concatenate([fr[e_idx, a_idx], node_rot[n_idx, c_idx]])
-        cols = np.concatenate([fr[e_idx, b_idx], node_rot[n_idx, d_idx]])
+        # full 6x6 blocks of every node (inertia of point masses / lumped mass): inside the beam blocks already
+        node_all = g2f.reshape(n_nodes, 6)
+        m_idx, g_idx, h_idx = np.nonzero((node_all[:, :, None] >= 0) & (node_all[:, None, :] >= 0))
+        rows = np.concatenate([fr[e_idx, a_idx], node_rot[n_idx, c_idx], node_all[m_idx, g_idx]])
+        cols = np.concatenate([fr[e_idx, b_idx], node_rot[n_idx, d_idx], node_all[m_idx, h_idx]])
         with jax.ensure_compile_time_eval():  # topology is static, even when build() runs under jit
             pattern, slots = SparsityPattern.from_entries(rows, cols, int(free.size))
             pattern_rows, pattern_cols = np.asarray(pattern.rows), np.asarray(pattern.cols)
@@ -361,7 +447,9 @@ class Scene:
             beam_entries=StaticArray(entries),
             beam_slots=StaticArray(slots[: entries.size]),
             node_rot_entries=StaticArray(n_idx * 9 + c_idx * 3 + d_idx),
-            node_rot_slots=StaticArray(slots[entries.size :]),
+            node_rot_slots=StaticArray(slots[entries.size : entries.size + n_idx.size]),
+            node_entries=StaticArray(m_idx * 36 + g_idx * 6 + h_idx),
+            node_slots=StaticArray(slots[entries.size + n_idx.size :]),
             pattern_rows=StaticArray(pattern_rows),
             pattern_cols=StaticArray(pattern_cols),
         )

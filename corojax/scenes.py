@@ -19,6 +19,9 @@ __all__ = [
     "BEND_45_REFERENCE",
     "euler_column",
     "toggle_frame",
+    "cantilever_free_vibration",
+    "CANTILEVER_BETA_L",
+    "flexible_pendulum",
     "CANONICAL",
 ]
 
@@ -122,6 +125,64 @@ def toggle_frame(n: int = 10, *, half_span=12.943, rise=0.386, load=100.0) -> Sc
     sc.fix(left[0])
     sc.fix(right[-1])
     sc.add_load(left[-1], force=(0.0, 0.0, -1.0 * load))
+    return sc
+
+
+# roots of cos(bL) cosh(bL) = -1: clamped-free Euler-Bernoulli beam, omega_n = (bL)^2 sqrt(EI / (rho A L^4))
+CANTILEVER_BETA_L = (1.8751040687119611, 4.6940911329741746, 7.8547574382376126, 10.995540734875467)
+
+
+def _cantilever_mode(s: np.ndarray, k: int, length: float):
+    """Closed-form clamped-free mode ``k`` (1-based) and its slope at ``s`` (normalized to tip value 2)."""
+    b = CANTILEVER_BETA_L[k - 1] / length
+    bl = b * length
+    sigma = (np.cosh(bl) + np.cos(bl)) / (np.sinh(bl) + np.sin(bl))
+    phi = np.cosh(b * s) - np.cos(b * s) - sigma * (np.sinh(b * s) - np.sin(b * s))
+    dphi = b * (np.sinh(b * s) + np.sin(b * s) - sigma * (np.cosh(b * s) - np.cos(b * s)))
+    return phi, dphi
+
+
+def cantilever_free_vibration(
+    n: int = 20, *, mode: int = 1, amplitude=1e-3, length=1.0, section: BeamSection | None = None
+) -> Scene:
+    """Clamped-free beam along x released from its reference shape with the initial velocity of the closed-form
+    bending mode ``mode`` (deflection along y), ``v(s) = amplitude * omega_k * phi_k(s) / 2`` (so the tip swings
+    with amplitude ``amplitude * length`` in the linear regime) and the matching angular velocities ``phi_k'``.
+
+    Closed form (Euler-Bernoulli): ``omega_k = (beta_k L)^2 sqrt(E Iz / (rho A L^4))`` with ``beta_k L`` in
+    :data:`CANTILEVER_BETA_L` (1.8751, 4.6941, 7.8548, ...); the consistent mass includes the section's rotary
+    inertia (Rayleigh beam), which lowers the frequencies by ``O((k r / L)^2)``. Default section: steel strip
+    20 mm wide (z) x 10 mm high (y), ``E = 210 GPa``, ``rho = 7800``.
+    """
+    if not isinstance(mode, int) or not 1 <= mode <= len(CANTILEVER_BETA_L):
+        raise ValueError(f"mode must be an integer in [1, {len(CANTILEVER_BETA_L)}], got {mode!r}")
+    sec = BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.01, density=7800.0) if section is None else section
+    sc = Scene()
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [length, 0.0, 0.0], n=n, section=sec, up=(0.0, 1.0, 0.0))
+    sc.fix(ids[0])
+    omega = CANTILEVER_BETA_L[mode - 1] ** 2 * np.sqrt(float(sec.E * sec.Iz) / (float(sec.density * sec.A) * length**4))
+    s = np.linspace(0.0, length, n + 1)
+    phi, dphi = _cantilever_mode(s, mode, length)
+    scale = 0.5 * amplitude * length * omega
+    for node, p, dp in zip(ids[1:], phi[1:], dphi[1:]):
+        sc.set_velocity(node, v=(0.0, scale * p, 0.0), w=(0.0, 0.0, scale * dp))
+    return sc
+
+
+def flexible_pendulum(n: int = 10, *, length=1.0, radius=0.02, E=5.0e6, density=1100.0, gravity=9.81) -> Scene:
+    """A soft rod (circular section) hinged at the origin about the world y axis, released from rest along +x
+    and swinging under gravity (``-z``).
+
+    Defaults (a rubber-like rod, 1 m, radius 2 cm, ``E = 5 MPa``, ``rho = 1100``): pendulum frequency of the rigid
+    rod ``sqrt(3 g / 2 L) = 3.84`` rad/s, first flexible (hinged-free) frequency ~10 rad/s, axial ~100 rad/s: the
+    rod bends visibly while it swings, a classic test of energy conservation with large overall rotations.
+    The hinge fixes ``x y z rx rz`` of node 0 (rotation about y free).
+    """
+    sec = BeamSection.circle(E=E, nu=0.5, radius=radius, density=density)
+    sc = Scene()
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [length, 0.0, 0.0], n=n, section=sec, up=(0.0, 0.0, 1.0))
+    sc.fix(ids[0], "x y z rx rz")
+    sc.add_gravity((0.0, 0.0, -gravity))
     return sc
 
 

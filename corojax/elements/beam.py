@@ -54,6 +54,11 @@ __all__ = [
     "symmetric_crf_tangent",
     "autodiff_tangent",
     "energy_gradient",
+    "consistent_mass",
+    "lumped_mass",
+    "velocity_blocks",
+    "kinetic_energy",
+    "lumped_node_inertia",
 ]
 
 Positions = Float[Array, "2 3"]
@@ -404,3 +409,50 @@ def lumped_mass(ref: BeamReference, section: BeamSection) -> Float[Array, "12"]:
         [half * section.A] * 3 + [half * (section.Iy + section.Iz), half * section.Iy, half * section.Iz]
     )
     return jnp.concatenate([node, node])
+
+
+def velocity_blocks(x: Positions, q: Quaternions, ref: BeamReference) -> Float[Array, "4 3 3"]:
+    """Rotations taking the nodal rates ``(v_A, w_A, v_B, w_B)`` (world velocities, node-axis angular
+    velocities) to floating-frame axes: ``(R_F^T, R_F^T R_A, R_F^T, R_F^T R_B)`` (4, 3, 3)."""
+    frame = floating_frame(x, q, ref)[0]
+    node_rotations = jax.vmap(rot.quat_to_matrix)(q)
+    to_local = jnp.einsum("ji,njk->nik", frame, node_rotations)  # R_F^T R_i
+    return jnp.stack([frame.T, to_local[0], frame.T, to_local[1]])
+
+
+def kinetic_energy(
+    x: Positions,
+    q: Quaternions,
+    v: Float[Array, "2 3"],
+    w: Float[Array, "2 3"],
+    ref: BeamReference,
+    section: BeamSection,
+) -> Float[Array, ""]:
+    """Kinetic energy of the consistent mass in the floating frame, ``0.5 u^T M u`` (scalar, J).
+
+    ``u = (R_F^T v_A, R_F^T R_A w_A, R_F^T v_B, R_F^T R_B w_B)`` (:func:`velocity_blocks`) are the nodal velocities
+    (``v`` world axes) and angular velocities (``w`` node axes) in floating-frame axes, and ``M`` is
+    :func:`consistent_mass`. The cubic Hermite interpolation reproduces a rigid velocity field exactly, so a
+    rigidly moving element has its exact kinetic energy; the energy depends on the configuration through ``R_F``
+    and ``R_i``, and the inertia forces derived from it by Lagrange's equations carry the matching Coriolis and
+    centrifugal terms.
+    """
+    blocks = velocity_blocks(x, q, ref)
+    rates = jnp.stack([v[0], w[0], v[1], w[1]])
+    u = jnp.einsum("kij,kj->ki", blocks, rates).reshape(12)
+    return 0.5 * u @ consistent_mass(ref, section) @ u
+
+
+def lumped_node_inertia(ref: BeamReference, section: BeamSection) -> tuple[Float[Array, ""], Float[Array, "2 3 3"]]:
+    """Half of the element lumped at each end node: translational mass ``rho A L / 2`` (scalar, the same for both
+    nodes) and the rotary inertia of :func:`lumped_mass` rotated into each node's axes, ``(2, 3, 3)``.
+
+    The element axes are taken at rest (``q_offset``): the node inertia is then constant in node axes, so each
+    node moves as a rigid body (``J dw/dt + w x J w``); the change of the element axes relative to the node by
+    the small local rotations is neglected.
+    """
+    half = 0.5 * section.density * ref.length
+    diag = jnp.stack([half * (section.Iy + section.Iz), half * section.Iy, half * section.Iz])
+    offsets = jax.vmap(rot.quat_to_matrix)(ref.q_offset)  # element rest axes in node axes
+    inertia = jnp.einsum("nij,j,nkj->nik", offsets, diag, offsets)
+    return half * section.A, inertia

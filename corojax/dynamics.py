@@ -1,0 +1,900 @@
+"""Dynamics: inertia and damping of CR beams, the HHT-alpha integrator on the rotation manifold, modes.
+
+**State.** Every node carries ``x`` (world), a unit quaternion ``q`` (node to world), the velocity ``v`` (world)
+and the angular velocity ``w`` (node axes), and their rates ``a`` (world) and ``alpha = dw/dt`` (node axes), as in
+``shared/design.md``. Generalized forces are world forces and node-axis moments, conjugate to the increments
+``(dx, dphi)`` with ``q <- q exp(dphi)``.
+
+**Inertia** comes from a kinetic energy ``T(x, q, v, w)`` by Lagrange's equations (Euler-Poincare form for the
+body-axis angular velocities)::
+
+    F_inertia = d/dt (dT/d(v, w)) - dT/d(x, phi) + (0, w x dT/dw)
+
+so the Coriolis, centrifugal and gyroscopic terms are exactly those of ``T`` and ``(v, w) . F_inertia = dT/dt``
+holds identically (the power balance; tested). Two mass strategies:
+
+- :class:`LumpedMass`: each node gets half of every attached element, ``rho A L / 2`` and the section's rotary
+  inertia ``rho (Iy + Iz) L / 2, rho Iy L / 2, rho Iz L / 2`` about the element axes (no artificial factors),
+  constant in node axes: each node is a rigid body, ``m a`` and ``J alpha + w x J w``. Cheapest.
+- :class:`ConsistentMass` (default): ``T = 0.5 u^T M u`` per element with the consistent Rayleigh-beam mass ``M``
+  of :func:`corojax.elements.beam.consistent_mass` and the velocities in floating-frame axes
+  (:func:`corojax.elements.beam.kinetic_energy`). More accurate frequencies for the same mesh.
+
+Point masses and rotary inertias from ``Scene.add_mass`` are added as rigid nodal bodies under either strategy.
+
+**Damping** (:class:`RayleighDamping`, off by default): ``c_M M v`` plus ``c_K`` times the stiffness acting on the
+rates of the local deformations, ``f = c_K (dd/du)^T K_local (dd/du) du/dt`` (``d`` the element's local
+deformations): objective, so rigid motions are not damped, unlike ``c_K K_t v`` with the geometric stiffness.
+
+**HHT-alpha** (:class:`HHT`): Hilber-Hughes-Taylor with ``gamma = 1/2 - alpha``, ``beta = (1 - alpha)^2 / 4``,
+solving at every step::
+
+    F_inertia(n+1) + (1 + alpha) g(n+1) - alpha g(n) = 0,    g = f_int + f_damp - f_ext(t)
+
+with the Newmark relations per node, translations in world axes and rotations in node axes (the convected form
+of Simo and Wong)::
+
+    x_{n+1} = x_n + h v_n + h^2 ((1/2 - beta) a_n + beta a_{n+1})
+    q_{n+1} = q_n exp(Theta),   Theta = h w_n + h^2 ((1/2 - beta) alpha_n + beta alpha_{n+1})
+    v_{n+1} = v_n + h ((1 - gamma) a_n + gamma a_{n+1})      (w likewise, node axes)
+
+Newton iterates on the state ``(x_{n+1}, q_{n+1})`` with increments ``(dx, dphi)``; ``Theta`` is recovered exactly
+as ``log(q_n^* q_{n+1})`` (no sequence of exponentials, unlike Chrono) and the effective tangent is exact: the
+stiffness part from the tangent strategy, the inertia and damping parts by ``jax.jacfwd`` through the Newmark
+relations. The predictor assumes constant acceleration. On Newton failure the step is halved (at most
+``max_cutbacks`` times), then grows back by doubling after each success; output times stay on the ``dt`` grid.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Callable
+from typing import ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from . import assembly
+from . import rotations as rot
+from .elements import beam as beam_element
+from .linalg import AbstractLinearSolver, default_solver, to_dense
+from .model import Model
+from .statics import RESULTS, SolverError, _converged, _Outcome
+from .tangents import AbstractTangent, AutodiffTangent
+
+__all__ = [
+    "AbstractMass",
+    "LumpedMass",
+    "ConsistentMass",
+    "RayleighDamping",
+    "AbstractIntegrator",
+    "HHT",
+    "TimeTable",
+    "Trajectory",
+    "simulate",
+    "Modes",
+    "modes",
+    "inertia_force",
+    "kinetic_energy",
+    "momentum",
+    "mass_matrix_values",
+]
+
+Positions = Float[Array, "nodes 3"]
+Quaternions = Float[Array, "nodes 4"]
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# mass and damping strategies
+
+
+class AbstractMass(eqx.Module):
+    """How the beams' inertia is modelled: rigid nodal bodies (``node_inertia``) and, when ``has_element_term``,
+    a per-element kinetic energy ``0.5 u^T M u`` with ``u = B(x, q) (v_A, w_A, v_B, w_B)``, ``B`` block diagonal
+    (``element_blocks``, (4, 3, 3)) and ``M`` constant (``element_mass``, (12, 12))."""
+
+    has_element_term: eqx.AbstractClassVar[bool]
+
+    @abc.abstractmethod
+    def node_inertia(self, model: Model) -> tuple[Float[Array, " nodes"], Float[Array, "nodes 3 3"]]:
+        """Nodal masses ``(n,)`` and rotary inertias in node axes ``(n, 3, 3)`` (point masses included)."""
+
+    def element_blocks(self, x, q, ref) -> Float[Array, "4 3 3"]:
+        raise NotImplementedError
+
+    def element_mass(self, ref, section) -> Float[Array, "12 12"]:
+        raise NotImplementedError
+
+
+def _point_inertia(model: Model):
+    return model.point_mass, model.point_inertia
+
+
+class LumpedMass(AbstractMass):
+    """Half of each element at each end node, as a rigid body constant in node axes (see module docstring)."""
+
+    has_element_term: ClassVar[bool] = False
+
+    def node_inertia(self, model):
+        m, J = _point_inertia(model)
+        if model.beams is not None:
+            conn = model.beams.nodes.array
+            half, J_e = jax.vmap(beam_element.lumped_node_inertia)(model.beams.reference, model.beams.section)
+            m = m.at[conn[:, 0]].add(half).at[conn[:, 1]].add(half)
+            J = J.at[conn[:, 0]].add(J_e[:, 0]).at[conn[:, 1]].add(J_e[:, 1])
+        return m, J
+
+
+class ConsistentMass(AbstractMass):
+    """Consistent Rayleigh-beam mass in the floating frame, inertia forces by Lagrange's equations (default)."""
+
+    has_element_term: ClassVar[bool] = True
+
+    def node_inertia(self, model):
+        return _point_inertia(model)
+
+    def element_blocks(self, x, q, ref):
+        return beam_element.velocity_blocks(x, q, ref)
+
+    def element_mass(self, ref, section):
+        return beam_element.consistent_mass(ref, section)
+
+
+class RayleighDamping(eqx.Module):
+    """Rayleigh damping ``c_M M + c_K K`` (``mass`` in 1/s, ``stiffness`` in s); stiffness part on the local
+    deformation rates (objective). Both default to 0."""
+
+    mass: float = 0.0
+    stiffness: float = 0.0
+
+
+def _apply(x, q, du):
+    """``x + dx``, ``q exp(dphi)`` for ``du`` of shape ``(k, 6)``."""
+    return x + du[:, :3], jax.vmap(lambda qi, p: rot.quat_mul(qi, rot.quat_exp(p)))(q, du[:, 3:])
+
+
+def inertia_force(kinetic: Callable, x, q, v, w, a, alpha):
+    """Inertia forces of a kinetic energy ``kinetic(x, q, v, w)`` by Lagrange's equations, ``(k, 6)``.
+
+    ``d/dt (dT/du') - dT/du + (0, w x dT/dw)``, with ``u`` the increments ``(dx, dphi)`` of the ``k`` nodes and the
+    configuration moving as ``x + t v``, ``q exp(t w)``. Returns world forces and node-axis moments.
+    """
+    vel = jnp.concatenate([v, w], axis=1)
+    acc = jnp.concatenate([a, alpha], axis=1)
+    zero = jnp.zeros_like(vel)
+
+    def T(du, vv):
+        xx, qq = _apply(x, q, du)
+        return kinetic(xx, qq, vv[:, :3], vv[:, 3:])
+
+    def p_of(du, vv):
+        return jax.grad(T, argnums=1)(du, vv)
+
+    p, dp_config = jax.jvp(lambda du: p_of(du, vel), (zero,), (vel,))
+    dp_acc = jax.jvp(lambda vv: p_of(zero, vv), (vel,), (acc,))[1]
+    dT_du = jax.grad(T, argnums=0)(zero, vel)
+    gyro = jnp.cross(w, p[:, 3:])
+    return dp_acc + dp_config - dT_du + jnp.concatenate([jnp.zeros_like(gyro), gyro], axis=1)
+
+
+def _to_local(blocks, r):
+    """``B r`` for block-diagonal ``B`` (4, 3, 3) and nodal rates ``r`` (2, 6) -> (12,)."""
+    return jnp.einsum("kij,kj->ki", blocks, r.reshape(4, 3)).reshape(12)
+
+
+def _from_local(blocks, y):
+    """``B^T y`` (12,) -> (2, 6)."""
+    return jnp.einsum("kji,kj->ki", blocks, y.reshape(4, 3)).reshape(2, 6)
+
+
+def _element_inertia(blocks_of, M, x, q, v, w, a, alpha):
+    """Inertia forces (2, 6) of ``T = 0.5 (B v)^T M (B v)``, ``B = blocks_of(x, q)``, by Lagrange's equations in
+    first-order derivatives of ``B`` only:
+
+    ``B^T M (B a + dB/dt v) + (dB/dt)^T M B v - (d(B v)/du)^T M B v + (0, w x (B^T M B v)_w)``,
+    with ``dB/dt`` the derivative along the motion (``x + t v``, ``q exp(t w)``). Equal to :func:`inertia_force`
+    of the same energy (tested), at a fraction of the compile and run cost.
+    """
+    vel = jnp.concatenate([v, w], axis=1)
+    acc = jnp.concatenate([a, alpha], axis=1)
+    zero = jnp.zeros_like(vel)
+
+    def blocks_at(du):
+        return blocks_of(*_apply(x, q, du))
+
+    def u_at(du):
+        return _to_local(blocks_at(du), vel)
+
+    (u, du_dt), u_vjp = jax.jvp(u_at, (zero,), (vel,)), jax.vjp(u_at, zero)[1]
+    Mu = M @ u
+    p, dp_frame = jax.jvp(lambda du: _from_local(blocks_at(du), Mu), (zero,), (vel,))
+    blocks = blocks_at(zero)
+    f = _from_local(blocks, M @ (_to_local(blocks, acc) + du_dt)) + dp_frame - u_vjp(Mu)[0]
+    gyro = jnp.cross(w, p[:, 3:])
+    return f + jnp.concatenate([jnp.zeros_like(gyro), gyro], axis=1)
+
+
+def _element_mass_matrix(blocks, M):
+    """``B^T M B`` (12, 12) for block-diagonal ``B``."""
+    B = jax.scipy.linalg.block_diag(*[blocks[k] for k in range(4)])
+    return B.T @ M @ B
+
+
+def _node_kinetic(m, J, v, w):
+    return 0.5 * m * jnp.dot(v, v) + 0.5 * w @ J @ w
+
+
+def _node_inertia_force(m, J, w, a, alpha):
+    """Rigid nodal body: ``(m a, J alpha + w x J w)`` (6,)."""
+    Jw = J @ w
+    return jnp.concatenate([m * a, J @ alpha + jnp.cross(w, Jw)])
+
+
+def _beam_state(model, *arrays):
+    conn = model.beams.nodes.array
+    return tuple(arr[conn] for arr in arrays)
+
+
+def _scatter_elements(model, fe):
+    f = jnp.zeros(model.dofs.n_dofs, fe.dtype)
+    return f.at[model.dofs.beam_dofs.array.reshape(-1)].add(fe.reshape(-1)).reshape(model.n_nodes, 6)
+
+
+def _stiffness_damping_element(x, q, v, w, ref, section, c_K):
+    """``c_K (dd/du)^T K_local (dd/du) u'`` for one element (12,)."""
+    vel = jnp.concatenate([v, w], axis=1)
+
+    def d_of(du):
+        return beam_element.local_deformation(*_apply(x, q, du), ref)
+
+    zero = jnp.zeros_like(vel)
+    d_rate = jax.jvp(d_of, (zero,), (vel,))[1]
+    K = beam_element.local_stiffness(ref, section)
+    _, vjp = jax.vjp(d_of, zero)
+    return c_K * vjp(K @ d_rate)[0].reshape(-1)
+
+
+class _Physics(eqx.Module):
+    """Inertia, damping and energies of a model under a mass strategy (all nodes, full dofs ``(n, 6)``)."""
+
+    mass: AbstractMass
+    damping: RayleighDamping | None
+
+    def _has_elements(self, model) -> bool:
+        return self.mass.has_element_term and model.beams is not None
+
+    def element_inertia_one(self, x, q, v, w, a, al, ref, sec):
+        """Inertia forces of one element (12,)."""
+        blocks_of = lambda xx, qq: self.mass.element_blocks(xx, qq, ref)  # noqa: E731
+        return _element_inertia(blocks_of, self.mass.element_mass(ref, sec), x, q, v, w, a, al).reshape(-1)
+
+    def element_momentum_one(self, x, q, v, w, ref, sec):
+        """``dT/d(v, w)`` of one element (12,)."""
+        blocks = self.mass.element_blocks(x, q, ref)
+        u = _to_local(blocks, jnp.concatenate([v, w], axis=1))
+        return _from_local(blocks, self.mass.element_mass(ref, sec) @ u).reshape(-1)
+
+    def inertia(self, model, x, q, v, w, a, alpha) -> Float[Array, "nodes 6"]:
+        m, J = self.mass.node_inertia(model)
+        f = jax.vmap(_node_inertia_force)(m, J, w, a, alpha)
+        if self._has_elements(model):
+            args = _beam_state(model, x, q, v, w, a, alpha)
+            fe = jax.vmap(self.element_inertia_one)(*args, model.beams.reference, model.beams.section)
+            f = f + _scatter_elements(model, fe)
+        return f
+
+    def momenta(self, model, x, q, v, w) -> Float[Array, "nodes 6"]:
+        """``dT/d(v, w)`` per node (world linear momentum, node-axis angular momentum)."""
+        m, J = self.mass.node_inertia(model)
+        p = jnp.concatenate([m[:, None] * v, jnp.einsum("nij,nj->ni", J, w)], axis=1)
+        if self._has_elements(model):
+            args = _beam_state(model, x, q, v, w)
+            pe = jax.vmap(self.element_momentum_one)(*args, model.beams.reference, model.beams.section)
+            p = p + _scatter_elements(model, pe)
+        return p
+
+    def kinetic_energy(self, model, x, q, v, w) -> Float[Array, ""]:
+        # T = 0.5 (v, w) . dT/d(v, w) for an energy quadratic in the rates
+        p = self.momenta(model, x, q, v, w)
+        return 0.5 * jnp.sum(p * jnp.concatenate([v, w], axis=1))
+
+    def damping_force(self, model, x, q, v, w) -> Float[Array, "nodes 6"] | None:
+        if self.damping is None:
+            return None
+        f = jnp.zeros((model.n_nodes, 6), x.dtype)
+        if self.damping.mass != 0.0:
+            f = f + self.damping.mass * self.momenta(model, x, q, v, w)
+        if self.damping.stiffness != 0.0 and model.beams is not None:
+            xe, qe, ve, we = _beam_state(model, x, q, v, w)
+            fe = jax.vmap(_stiffness_damping_element, in_axes=(0, 0, 0, 0, 0, 0, None))(
+                xe, qe, ve, we, model.beams.reference, model.beams.section, self.damping.stiffness
+            )
+            f = f + _scatter_elements(model, fe)
+        return f
+
+
+def _strain_energy(model, x, q):
+    if model.beams is None:
+        return jnp.zeros((), x.dtype)
+    xe, qe = _beam_state(model, x, q)
+    return jnp.sum(jax.vmap(beam_element.strain_energy)(xe, qe, model.beams.reference, model.beams.section))
+
+
+def kinetic_energy(model: Model, x, q, v, w, mass: AbstractMass | None = None) -> Float[Array, ""]:
+    """Total kinetic energy (J) of a state; ``mass`` defaults to :class:`ConsistentMass`."""
+    return _Physics(ConsistentMass() if mass is None else mass, None).kinetic_energy(model, x, q, v, w)
+
+
+def momentum(model: Model, x, q, v, w, mass: AbstractMass | None = None):
+    """Linear momentum ``(3,)`` (world) and angular momentum about the world origin ``(3,)`` of a state:
+    ``sum p_i`` and ``sum x_i x p_i + R_i h_i`` with ``(p_i, h_i) = dT/d(v_i, w_i)``."""
+    p = _Physics(ConsistentMass() if mass is None else mass, None).momenta(model, x, q, v, w)
+    h_world = jax.vmap(rot.quat_rotate)(q, p[:, 3:])
+    return jnp.sum(p[:, :3], axis=0), jnp.sum(jnp.cross(x, p[:, :3]) + h_world, axis=0)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# time functions
+
+
+class TimeTable(eqx.Module):
+    """Piecewise-linear load factor from a table: ``TimeTable(times (k,), values (k,))``, constant outside."""
+
+    times: Float[Array, " k"]
+    values: Float[Array, " k"]
+
+    def __init__(self, times, values):
+        t = np.asarray(times, dtype=float) if not isinstance(times, jax.Array) else times
+        v = values
+        if jnp.shape(t) != jnp.shape(v) or jnp.ndim(t) != 1 or jnp.shape(t)[0] < 1:
+            raise ValueError(f"TimeTable: times and values must be 1-D of equal length, got {jnp.shape(t)}, {jnp.shape(v)}")
+        if isinstance(t, np.ndarray) and np.any(np.diff(t) <= 0):
+            raise ValueError("TimeTable: times must be strictly increasing")
+        self.times = jnp.asarray(t)
+        self.values = jnp.asarray(v)
+
+    def __call__(self, t):
+        return jnp.interp(t, self.times.astype(jnp.result_type(t)), self.values.astype(jnp.result_type(t)))
+
+
+def _constant_one(t):
+    return jnp.ones_like(t)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# results
+
+
+class Trajectory(_Outcome):
+    """Result of :func:`simulate`, at the saved times (``T`` rows, the initial state first).
+
+    **Fields:** ``t`` ``(T,)``; ``x`` ``(T, n_nodes, 3)``, ``q`` ``(T, n_nodes, 4)``, ``v`` ``(T, n_nodes, 3)``
+    (world), ``w`` ``(T, n_nodes, 3)`` (node axes), ``a``, ``alpha`` likewise; ``energy`` ``(T,)`` the total
+    energy, ``energies`` a dict of its parts ``kinetic``, ``strain``, ``gravity`` (potential), ``external``
+    (minus the work done by the applied loads), ``damping`` (work dissipated); ``converged`` ``(T,)`` whether the
+    row was reached; ``iterations`` ``(T,)`` Newton iterations spent since the previous row; ``cutbacks``
+    ``(T,)`` step halvings; ``status``. After a failure the rows repeat the last state reached.
+    """
+
+    t: Float[Array, " T"]
+    x: Float[Array, "T nodes 3"]
+    q: Float[Array, "T nodes 4"]
+    v: Float[Array, "T nodes 3"]
+    w: Float[Array, "T nodes 3"]
+    a: Float[Array, "T nodes 3"]
+    alpha: Float[Array, "T nodes 3"]
+    energy: Float[Array, " T"]
+    energies: dict
+    converged: Bool[Array, " T"]
+    iterations: Int[Array, " T"]
+    cutbacks: Int[Array, " T"]
+    status: RESULTS
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# integrators
+
+
+class AbstractIntegrator(eqx.Module):
+    """Interface of the time integrators passed to :func:`simulate` (``integrator=...``)."""
+
+    @abc.abstractmethod
+    def _run(self, model, physics, load, dt, n_save: int, save_every, linear_solver) -> Trajectory:
+        """Integrate ``n_save * save_every`` steps of ``dt`` (``dt``, ``save_every`` may be traced; ``n_save``
+        is static: the number of saved rows after the initial one)."""
+        raise NotImplementedError
+
+
+class _NodeData(eqx.Module):
+    """Per-node state at the start of a step (full arrays)."""
+
+    x: Array
+    q: Array
+    v: Array
+    w: Array
+    a: Array
+    alpha: Array
+
+
+def _free_mask(model: Model) -> Array:
+    mask = np.zeros(model.dofs.n_dofs)
+    mask[model.dofs.free.array] = 1.0
+    return jnp.asarray(mask.reshape(model.n_nodes, 6), model.dtype)
+
+
+def _newmark(start: _NodeData, x, q, h, beta, gamma, mask):
+    """Velocities and accelerations at ``(x, q)`` from the Newmark relations (translations world, rotations node
+    axes); fixed dofs are held at zero rate."""
+    dx = x - start.x
+    theta = jax.vmap(lambda q0, q1: rot.quat_log(rot.quat_mul(rot.quat_conj(q0), q1)))(start.q, q)
+    c = 1.0 / (beta * h * h)
+    a = (dx - h * start.v - h * h * (0.5 - beta) * start.a) * c * mask[:, :3]
+    al = (theta - h * start.w - h * h * (0.5 - beta) * start.alpha) * c * mask[:, 3:]
+    v = start.v + h * ((1.0 - gamma) * start.a + gamma * a)
+    w = start.w + h * ((1.0 - gamma) * start.alpha + gamma * al)
+    return v, w, a, al
+
+
+def _external(model, q, s):
+    """Applied loads at load factor ``s`` plus the full weight, ``(n, 6)`` (world forces, node-axis moments)."""
+    return assembly.external_force(model, q, s, jnp.ones_like(s)).reshape(model.n_nodes, 6)
+
+
+def _internal(model, x, q):
+    if model.beams is None:
+        return jnp.zeros((model.n_nodes, 6), x.dtype)
+    return assembly.internal_force(model, x, q).reshape(model.n_nodes, 6)
+
+
+class HHT(AbstractIntegrator):
+    """Hilber-Hughes-Taylor alpha method on the rotation manifold (see the module docstring).
+
+    **Arguments:**
+    - ``alpha`` in ``[-1/3, 0]`` (default ``-0.1``): ``0`` is the trapezoidal rule (no numerical damping, second
+      order); negative values damp high frequencies, still second order.
+    - ``tangent``: stiffness tangent strategy (default :class:`~corojax.AutodiffTangent`).
+    - ``tol``, ``increment_tol``: Newton converges when ``|r| <= tol * scale`` (``scale`` the largest of the
+      inertia, internal and external force norms of the iterate) or the increment is at round-off, AND the
+      scaled increment is ``<= increment_tol`` (translations over the model length, rotations in radians).
+    - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: step halvings allowed per step.
+    """
+
+    alpha: float = -0.1
+    tangent: AbstractTangent = AutodiffTangent()
+    tol: float = 1e-10
+    increment_tol: float = 1e-8
+    max_iterations: int = 12
+    max_cutbacks: int = 8
+
+    def __check_init__(self):
+        if not (-1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0):
+            raise ValueError(f"HHT alpha must lie in [-1/3, 0], got {self.alpha}")
+
+    @property
+    def gamma(self) -> float:
+        return 0.5 - self.alpha
+
+    @property
+    def beta(self) -> float:
+        return (1.0 - self.alpha) ** 2 / 4.0
+
+    def _run(self, model, physics, load, dt, n_save, save_every, linear_solver):
+        return _hht_run(self, model, physics, load, dt, n_save, save_every, linear_solver)
+
+
+def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, save_every, linear_solver):
+    dtype = model.dtype
+    alpha, beta, gamma = hht.alpha, hht.beta, hht.gamma
+    mask = _free_mask(model)
+    free = model.dofs.free.array
+    solver_state = linear_solver.init(model.dofs.pattern())
+    d = model.dofs
+    nnz = d.pattern_rows.array.shape[0]
+    dt = jnp.asarray(dt, dtype)
+
+    def g_of(x, q, v, w, t):
+        """``f_int + f_damp - f_ext(t)`` (n, 6) and the norms of f_int and f_ext."""
+        fi = _internal(model, x, q)
+        fe = _external(model, q, load(t))
+        fd = physics.damping_force(model, x, q, v, w)
+        g = fi - fe if fd is None else fi + fd - fe
+        return g, jnp.maximum(jnp.linalg.norm(fi), jnp.linalg.norm(fe))
+
+    def residual(start, g_start, x, q, h, t1):
+        v, w, a, al = _newmark(start, x, q, h, beta, gamma, mask)
+        f_in = physics.inertia(model, x, q, v, w, a, al)
+        g1, scale = g_of(x, q, v, w, t1)
+        r = f_in + (1.0 + alpha) * g1 - alpha * g_start
+        scale = jnp.maximum(scale, jnp.linalg.norm(f_in))
+        return r.reshape(-1)[free], scale, g1, (v, w, a, al)
+
+    def dynamic_tangent(start, x, q, h, t1):
+        """Values on the pattern of the inertia and damping parts of the effective tangent (exact, jacfwd)."""
+        values = jnp.zeros((nnz,), dtype)
+
+        def node_part(du, x0, q0, v0, w0, a0, al0, xi, qi, mi, Ji, mk):
+            s = _NodeData(x0[None], q0[None], v0[None], w0[None], a0[None], al0[None])
+            xx, qq = _apply(xi[None], qi[None], du[None])
+            v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk[None])
+            f = _node_inertia_force(mi, Ji, w[0], a[0], al[0])
+            if physics.damping is not None and physics.damping.mass != 0.0:
+                f = f + (1.0 + alpha) * physics.damping.mass * jnp.concatenate([mi * v[0], Ji @ w[0]])
+            return f
+
+        m, J = physics.mass.node_inertia(model)
+        zero6 = jnp.zeros((6,), dtype)
+        Kn = jax.vmap(lambda *args: jax.jacfwd(node_part)(zero6, *args))(
+            start.x, start.q, start.v, start.w, start.a, start.alpha, x, q, m, J, mask
+        )
+        values = values.at[d.node_slots.array].add(Kn.reshape(-1)[d.node_entries.array])
+
+        has_elem = model.beams is not None and (
+            physics.mass.has_element_term
+            or (physics.damping is not None and (physics.damping.stiffness != 0.0 or physics.damping.mass != 0.0))
+        )
+        if has_elem:
+            conn = model.beams.nodes.array
+            se = jax.tree.map(lambda arr: arr[conn], start)
+            xe, qe, me = x[conn], q[conn], mask[conn]
+
+            def elem_part(du, s, xi, qi, mk, ref, sec):
+                xx, qq = _apply(xi, qi, du.reshape(2, 6))
+                v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk)
+                f = jnp.zeros((12,), dtype)
+                if physics.mass.has_element_term:
+                    f = f + physics.element_inertia_one(xx, qq, v, w, a, al, ref, sec)
+                    if physics.damping is not None and physics.damping.mass != 0.0:
+                        f = f + (1.0 + alpha) * physics.damping.mass * physics.element_momentum_one(xx, qq, v, w, ref, sec)
+                if physics.damping is not None and physics.damping.stiffness != 0.0:
+                    f = f + (1.0 + alpha) * _stiffness_damping_element(xx, qq, v, w, ref, sec, physics.damping.stiffness)
+                return f
+
+            zero12 = jnp.zeros((12,), dtype)
+            Ke = jax.vmap(lambda *args: jax.jacfwd(elem_part)(zero12, *args))(
+                se, xe, qe, me, model.beams.reference, model.beams.section
+            )
+            values = values + jax.ops.segment_sum(
+                Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
+            )
+        return values
+
+    def newton(start: _NodeData, g_start, h, t1):
+        """Newton on the HHT residual; the residual is evaluated once per iteration, at the top of the loop body
+        (one copy of the force kernels in the compiled program), and the correction is skipped once converged."""
+        # constant-acceleration predictor
+        du0 = jnp.concatenate([h * start.v + 0.5 * h * h * start.a, h * start.w + 0.5 * h * h * start.alpha], axis=1)
+        x, q = _apply(start.x, start.q, du0 * mask)
+        zero3 = jnp.zeros_like(start.v)
+
+        def cond(c):
+            *_, it, done, status = c
+            return (~done) & (status == RESULTS.successful) & (it <= hht.max_iterations)
+
+        def body(c):
+            x, q, dn, _, _, it, _, _ = c
+            r, scale, g1, rates = residual(start, g_start, x, q, h, t1)
+            rnorm = jnp.linalg.norm(r)
+            bad = ~jnp.isfinite(rnorm)
+            done = (it > 0) & _converged(rnorm, dn, scale, hht.tol, hht.increment_tol) & ~bad
+
+            def correct(_):
+                values = (1.0 + alpha) * assembly.tangent_values(model, x, q, load(t1), hht.tangent)
+                values = values + dynamic_tangent(start, x, q, h, t1)
+                du = linear_solver.solve(solver_state, values, -r)
+                singular = ~jnp.all(jnp.isfinite(du))
+                du = jnp.where(singular, jnp.zeros_like(du), du)
+                xn, qn = assembly.apply_increment(model, x, q, du)
+                return xn, qn, _increment_norm(model, du), singular
+
+            def keep(_):
+                return x, q, dn, jnp.asarray(False)
+
+            xn, qn, dn, singular = jax.lax.cond(done | bad, keep, correct, None)
+            status = RESULTS.where(bad, RESULTS.nonfinite_residual, RESULTS.successful)
+            status = RESULTS.where(singular, RESULTS.singular_tangent, status)
+            it = it + jnp.where(done | bad, 0, 1)
+            return xn, qn, dn, g1, rates, it, done, status
+
+        g_dummy = jnp.zeros_like(g_start)
+        init = (x, q, jnp.asarray(jnp.inf, dtype), g_dummy, (zero3, zero3, zero3, zero3), jnp.asarray(0),
+                jnp.asarray(False), RESULTS.successful)
+        x, q, _, g1, rates, it, done, status = jax.lax.while_loop(cond, body, init)
+        status = RESULTS.where(done | (status != RESULTS.successful), status, RESULTS.newton_failed)
+        v, w, a, al = rates
+        return _NodeData(x, q, v, w, a, al), g1, it, status
+
+    def step_once(state, g_start, t, h):
+        new, g1, it, status = newton(state, g_start, h, t + h)
+        return new, g1, it, status
+
+    def advance(carry, _):
+        """Advance by ``dt`` with sub-steps (halving on failure, doubling back after success)."""
+        state, g_n, book, t, h, alive, k = carry
+        t_target = (k + 1).astype(dtype) * dt
+
+        def cond(c):
+            _, _, _, t, _, ok, *_ = c
+            return ok & (t < t_target - 1e-9 * dt)
+
+        def body(c):
+            state, g_n, book, t, h, ok, iters, ncut, _ = c
+            h_try = jnp.minimum(h, t_target - t)
+            h_try = jnp.where(t_target - t - h_try <= 1e-6 * dt, t_target - t, h_try)
+            new, g1, it, status = step_once(state, g_n, t, h_try)
+            good = status == RESULTS.successful
+            book_new = _bookkeeping(book, state, new, g_n, g1, h_try, t, t + h_try)
+            keep = lambda a, b: jax.tree.map(lambda u, w_: jnp.where(good, u, w_), a, b)  # noqa: E731
+            state = keep(new, state)
+            g_n = jnp.where(good, g1, g_n)
+            book = keep(book_new, book)
+            t = jnp.where(good, t + h_try, t)
+            h = jnp.where(good, jnp.minimum(2.0 * h, dt), 0.5 * h)
+            ncut = ncut + jnp.where(good, 0, 1)
+            ok = good | (ncut <= hht.max_cutbacks)
+            return state, g_n, book, t, h, ok, iters + it, ncut, status
+
+        init = (state, g_n, book, t, h, alive, jnp.asarray(0), jnp.asarray(0), RESULTS.successful)
+        state, g_n, book, t, h, ok, iters, ncut, status = jax.lax.while_loop(cond, body, init)
+        reached = ok & (t >= t_target - 1e-9 * dt)
+        status = RESULTS.where(reached | ~ok, status, RESULTS.successful)
+        t = jnp.where(reached, t_target, t)
+        return (state, g_n, book, t, h, reached, k + 1), (state, book, t, reached, iters, ncut, status)
+
+    def external_power(state, s_factor, du6):
+        fe = _external(model, state.q, s_factor) - _external(model, state.q, jnp.zeros_like(s_factor))
+        return jnp.sum(fe * du6)
+
+    def _bookkeeping(book, s0, s1, g0, g1, h, t0, t1):
+        """Accumulate the work of the applied loads and of damping over a step (trapezoidal rule)."""
+        dx = s1.x - s0.x
+        theta = jax.vmap(lambda a, b: rot.quat_log(rot.quat_mul(rot.quat_conj(a), b)))(s0.q, s1.q)
+        du = jnp.concatenate([dx, theta], axis=1)
+        w_ext = 0.5 * (external_power(s0, load(t0), du) + external_power(s1, load(t1), du))
+        w_damp = jnp.zeros((), dtype)
+        if physics.damping is not None:
+            f0 = physics.damping_force(model, s0.x, s0.q, s0.v, s0.w)
+            f1 = physics.damping_force(model, s1.x, s1.q, s1.v, s1.w)
+            p0 = jnp.sum(f0 * jnp.concatenate([s0.v, s0.w], axis=1))
+            p1 = jnp.sum(f1 * jnp.concatenate([s1.v, s1.w], axis=1))
+            w_damp = 0.5 * h * (p0 + p1)
+        return (book[0] + w_ext, book[1] + w_damp)
+
+    def save_block(carry, _):
+        def one(_, c):
+            carry, all_ok, iters, ncut, status = c
+            carry, (_, _, _, reached, it, nc, st) = advance(carry, None)
+            status = RESULTS.where((status == RESULTS.successful) & ~reached, st, status)
+            return carry, all_ok & reached, iters + it, ncut + nc, status
+
+        zero = jnp.asarray(0)
+        init = (carry, jnp.asarray(True), zero, zero, RESULTS.successful)
+        carry, all_ok, iters, ncut, status = jax.lax.fori_loop(0, save_every, one, init)
+        state, _, book, t, *_ = carry
+        return carry, (state, book, t, all_ok, iters, ncut, status)
+
+    t0 = jnp.zeros((), dtype)
+    x0, q0 = model.x0, model.q0
+    v0, w0 = model.v0 * mask[:, :3], model.w0 * mask[:, 3:]
+    a0, al0 = initial_acceleration(model, physics, load, x0, q0, v0, w0, t0, linear_solver, solver_state)
+    start = _NodeData(x0, q0, v0, w0, a0, al0)
+    g0, _ = g_of(x0, q0, v0, w0, t0)
+    book0 = (jnp.zeros((), dtype), jnp.zeros((), dtype))
+    carry0 = (start, g0, book0, t0, dt, jnp.asarray(True), jnp.asarray(0))
+    _, outs = jax.lax.scan(save_block, carry0, None, length=n_save)
+    states, books, ts, reached, iters, ncut, statuses = outs
+
+    def prepend(first, rest):
+        return jnp.concatenate([first[None], rest])
+
+    states = jax.tree.map(prepend, start, states)
+    books = jax.tree.map(prepend, book0, books)
+    ts = prepend(t0, ts)
+    first_fail = jnp.argmin(reached)
+    status = RESULTS.where(jnp.all(reached), RESULTS.successful, jax.tree.map(lambda s: s[first_fail], statuses))
+    parts = jax.vmap(lambda s, b: _energies(model, physics, s.x, s.q, s.v, s.w, b))(states, books)
+    return Trajectory(
+        t=ts,
+        x=states.x,
+        q=states.q,
+        v=states.v,
+        w=states.w,
+        a=states.a,
+        alpha=states.alpha,
+        energy=sum(parts.values()),
+        energies=parts,
+        converged=prepend(jnp.asarray(True), reached),
+        iterations=prepend(jnp.asarray(0, iters.dtype), iters),
+        cutbacks=prepend(jnp.asarray(0, ncut.dtype), ncut),
+        status=status,
+    )
+
+
+def _increment_norm(model: Model, du: Array) -> Array:
+    per_node = assembly.expand_free(model, du)
+    return jnp.maximum(jnp.max(jnp.abs(per_node[:, :3])) / model.length_scale, jnp.max(jnp.abs(per_node[:, 3:])))
+
+
+def _energies(model: Model, physics: _Physics, x, q, v, w, book) -> dict:
+    """Energy parts of a state: kinetic, strain, gravity potential ``-W.(x - x0)``, external (minus the work of
+    the applied loads, ``book[0]``), damping (dissipated work, ``book[1]``)."""
+    W = assembly.weight(model)
+    return {
+        "kinetic": physics.kinetic_energy(model, x, q, v, w),
+        "strain": _strain_energy(model, x, q),
+        "gravity": -jnp.sum(W * (x - model.x0)),
+        "external": -book[0],
+        "damping": book[1],
+    }
+
+
+def initial_acceleration(model, physics, load, x, q, v, w, t, linear_solver, solver_state=None):
+    """Accelerations consistent with the initial state: ``M [a, alpha] = f_ext - f_int - f_damp - F_inertia(a=0)``
+    on the free dofs (zero on fixed dofs)."""
+    d = model.dofs
+    if solver_state is None:
+        solver_state = linear_solver.init(d.pattern())
+    zero = jnp.zeros_like(x)
+    g = _internal(model, x, q) - _external(model, q, load(t))
+    fd = physics.damping_force(model, x, q, v, w)
+    if fd is not None:
+        g = g + fd
+    quad = physics.inertia(model, x, q, v, w, zero, zero)  # velocity terms only
+    rhs = -(g + quad).reshape(-1)[d.free.array]
+    values = mass_matrix_values(model, physics.mass, x, q)
+    acc = linear_solver.solve(solver_state, values, rhs)
+    acc = assembly.expand_free(model, acc)
+    return acc[:, :3], acc[:, 3:]
+
+
+def _simulate(model, integrator, physics, load, dt, n_save, save_every, linear_solver):
+    return integrator._run(model, physics, load, dt, n_save, save_every, linear_solver)
+
+
+_simulate_jit = eqx.filter_jit(_simulate)
+
+
+def simulate(
+    model: Model,
+    t_end: float,
+    dt: float,
+    *,
+    integrator: AbstractIntegrator | None = None,
+    mass: AbstractMass | None = None,
+    damping: RayleighDamping | None = None,
+    load: Callable | None = None,
+    save_every: int = 1,
+    linear_solver: AbstractLinearSolver | None = None,
+    throw: bool = True,
+) -> Trajectory:
+    """Transient dynamics from the model's initial state (``Scene.set_velocity``; accelerations consistent).
+
+    **Arguments:**
+    - ``t_end``, ``dt``: end time and output step (s); ``t_end / dt`` must be a whole number of steps.
+    - ``integrator``: :class:`HHT` (default ``HHT(alpha=-0.1)``) or :class:`Diffrax`.
+    - ``mass``: :class:`ConsistentMass` (default) or :class:`LumpedMass`.
+    - ``damping``: :class:`RayleighDamping` or ``None`` (default, undamped).
+    - ``load``: load factor of the applied loads as a function of time (a JAX-traceable callable or a
+      :class:`TimeTable`); default 1 at all times. Gravity is never scaled.
+    - ``save_every``: keep every ``k``-th step (default every step); the number of steps must be a multiple.
+    - ``linear_solver``: as in :func:`corojax.solve_static`.
+    - ``throw``: raise :class:`corojax.SolverError` (carrying the trajectory) if a step fails.
+
+    **Returns:** a :class:`Trajectory`.
+    """
+    if not isinstance(model, Model):
+        raise ValueError(f"simulate expects a Model from Scene.build(), got {type(model).__name__}")
+    t_end, dt = float(t_end), float(dt)
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end must be positive and finite, got {t_end}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be positive and finite, got {dt}")
+    n_steps = int(round(t_end / dt))
+    if n_steps < 1 or abs(n_steps * dt - t_end) > 1e-9 * t_end:
+        raise ValueError(f"t_end / dt must be a whole number of steps, got {t_end} / {dt} = {t_end / dt}")
+    if not isinstance(save_every, int) or save_every < 1 or n_steps % save_every:
+        raise ValueError(f"save_every must be a positive divisor of the {n_steps} steps, got {save_every!r}")
+    integrator = HHT() if integrator is None else integrator
+    if not isinstance(integrator, AbstractIntegrator):
+        raise ValueError(f"integrator must be cj.HHT(...) or cj.Diffrax(...), got {integrator!r}")
+    mass = ConsistentMass() if mass is None else mass
+    if not isinstance(mass, AbstractMass):
+        raise ValueError(f"mass must be cj.ConsistentMass() or cj.LumpedMass(), got {mass!r}")
+    if damping is not None and not isinstance(damping, RayleighDamping):
+        raise ValueError(f"damping must be cj.RayleighDamping(...) or None, got {damping!r}")
+    load = _constant_one if load is None else load
+    if not callable(load):
+        raise ValueError(f"load must be a callable of time or a cj.TimeTable, got {load!r}")
+    linear_solver = default_solver() if linear_solver is None else linear_solver
+    # dt and the steps per saved row are traced: another dt or t_end with the same number of rows reuses the
+    # compiled program
+    traj = _simulate_jit(
+        model,
+        integrator,
+        _Physics(mass, damping),
+        load,
+        jnp.asarray(dt, model.dtype),
+        n_steps // save_every,
+        jnp.asarray(save_every),
+        linear_solver,
+    )
+    if throw:
+        status = traj.status
+        if status.is_traced():
+            traj = status.error_if(traj, status != RESULTS.successful)
+        elif not bool(status == RESULTS.successful):
+            last = int(np.argmin(np.asarray(traj.converged))) - 1
+            raise SolverError(f"{RESULTS[status]} (reached t = {float(traj.t[max(last, 0)]):.6g})", traj)
+    return traj
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# modes
+
+
+class Modes(eqx.Module):
+    """Free-vibration modes at the reference state: ``omega`` ``(k,)`` (rad/s), ``frequency`` ``(k,)`` (Hz),
+    ``shapes`` ``(k, n_nodes, 6)`` (mass-normalized, zero at fixed dofs)."""
+
+    omega: Float[Array, " k"]
+    frequency: Float[Array, " k"]
+    shapes: Float[Array, "k nodes 6"]
+
+
+def _dense_free(model, values):
+    return to_dense(model.dofs.pattern(), values)
+
+
+def mass_matrix_values(model: Model, mass: AbstractMass, x=None, q=None) -> Float[Array, " nnz"]:
+    """Mass matrix on the tangent's sparsity pattern at a state (default: the reference state)."""
+    x = model.x0 if x is None else x
+    q = model.q0 if q is None else q
+    d = model.dofs
+    nnz = d.pattern_rows.array.shape[0]
+    m, J = mass.node_inertia(model)
+    Mn = jax.vmap(lambda mi, Ji: jax.scipy.linalg.block_diag(mi * jnp.eye(3, dtype=x.dtype), Ji))(m, J)
+    values = jnp.zeros((nnz,), x.dtype).at[d.node_slots.array].add(Mn.reshape(-1)[d.node_entries.array])
+    if mass.has_element_term and model.beams is not None:
+        xe, qe = _beam_state(model, x, q)
+        ref, sec = model.beams.reference, model.beams.section
+        Ke = jax.vmap(lambda x, q, r, s: _element_mass_matrix(mass.element_blocks(x, q, r), mass.element_mass(r, s)))(
+            xe, qe, ref, sec
+        )
+        values = values + jax.ops.segment_sum(
+            Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
+        )
+    return values
+
+
+@eqx.filter_jit
+def _modes(model, k, mass, tangent):
+    K = _dense_free(model, assembly.tangent_values(model, model.x0, model.q0, jnp.zeros((), model.dtype), tangent))
+    M = _dense_free(model, mass_matrix_values(model, mass))
+    K = 0.5 * (K + K.T)
+    L = jnp.linalg.cholesky(M)
+    Linv_K = jax.scipy.linalg.solve_triangular(L, K, lower=True)
+    A = jax.scipy.linalg.solve_triangular(L, Linv_K.T, lower=True)
+    A = 0.5 * (A + A.T)
+    lam, Y = jnp.linalg.eigh(A)
+    lam, Y = lam[:k], Y[:, :k]
+    phi = jax.scipy.linalg.solve_triangular(L.T, Y, lower=False)  # M-orthonormal
+    omega = jnp.sqrt(jnp.maximum(lam, 0.0))
+    shapes = jax.vmap(lambda p: assembly.expand_free(model, p))(phi.T)
+    return Modes(omega=omega, frequency=omega / (2.0 * jnp.pi), shapes=shapes)
+
+
+def modes(model: Model, k: int = 6, *, mass: AbstractMass | None = None, tangent: AbstractTangent | None = None) -> Modes:
+    """Lowest ``k`` natural frequencies and mode shapes at the reference state (undeformed, unloaded):
+    generalized eigenproblem ``K phi = omega^2 M phi`` on the free dofs, dense (a model of up to a few
+    thousand dofs). Differentiable with respect to the model's float leaves (distinct eigenvalues)."""
+    if not isinstance(model, Model):
+        raise ValueError(f"modes expects a Model from Scene.build(), got {type(model).__name__}")
+    n_free = model.dofs.n_free
+    if not isinstance(k, int) or not 1 <= k <= n_free:
+        raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")
+    mass = ConsistentMass() if mass is None else mass
+    tangent = AutodiffTangent() if tangent is None else tangent
+    return _modes(model, k, mass, tangent)
