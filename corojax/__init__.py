@@ -12,7 +12,7 @@ from . import assembly, elements, linalg, rotations, scenes  # noqa: E402
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
 from .model import Model  # noqa: E402
 from .scene import Scene  # noqa: E402
-from .sections import BeamSection  # noqa: E402
+from .sections import BeamSection, SolidMaterial  # noqa: E402
 from .statics import RESULTS, ArcLengthPath, SolverError, StaticPath, StaticResult, arc_length, solve_static  # noqa: E402
 from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, SymmetricCRFTangent  # noqa: E402
 
@@ -29,6 +29,7 @@ __all__ = [
     "Model",
     "RESULTS",
     "Scene",
+    "SolidMaterial",
     "SolverError",
     "SparseDirect",
     "StaticPath",

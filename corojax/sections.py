@@ -4,6 +4,9 @@ Section axes are the element's local axes: x along the beam, y the "up" directio
 created, z = x cross y. ``Iy`` is the second moment of area about local y (it resists bending in the local
 x-z plane, i.e. deflection along z), ``Iz`` about local z (deflection along y, i.e. along "up").
 Units are whatever consistent system the user chooses (e.g. N, m, kg).
+
+:class:`SolidMaterial` holds the isotropic linear elastic constants of the co-rotated solid elements
+(:mod:`corojax.elements.tetra`, :mod:`corojax.elements.hexa`).
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-__all__ = ["BeamSection", "rectangle_torsion_constant"]
+__all__ = ["BeamSection", "SolidMaterial", "rectangle_torsion_constant"]
 
 Scalar = Float[Array, ""]
 
@@ -123,3 +126,43 @@ class BeamSection(eqx.Module):
             J=2.0 * inertia,
             density=rho,
         )
+
+
+class SolidMaterial(eqx.Module):
+    """Isotropic linear elastic material of a solid element (scalars, or arrays of one value per element).
+
+    Small strain in the co-rotated frame: ``sigma = lambda tr(eps) I + 2 mu eps``. Voigt order of
+    :meth:`voigt_stiffness` is ``[xx, yy, zz, xy, yz, xz]`` with engineering shears (as Chrono).
+
+    **Fields:**
+    - ``E``: Young's modulus [force/length^2].
+    - ``nu``: Poisson's ratio, ``-1 < nu < 1/2`` (not checked: values may be traced).
+    - ``density``: mass density [mass/length^3] (0 is allowed for statics).
+    """
+
+    E: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    nu: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    density: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=0.0)
+
+    @property
+    def lame_lambda(self) -> Float[Array, "*batch"]:
+        """First Lame constant ``E nu / ((1 + nu) (1 - 2 nu))``."""
+        return self.E * self.nu / ((1.0 + self.nu) * (1.0 - 2.0 * self.nu))
+
+    @property
+    def lame_mu(self) -> Float[Array, "*batch"]:
+        """Shear modulus ``G = E / (2 (1 + nu))``."""
+        return self.E / (2.0 * (1.0 + self.nu))
+
+    @property
+    def G(self) -> Float[Array, "*batch"]:
+        """Shear modulus (alias of :attr:`lame_mu`)."""
+        return self.lame_mu
+
+    def voigt_stiffness(self) -> Float[Array, "6 6"]:
+        """6x6 elasticity matrix ``D`` (scalar material), order ``[xx, yy, zz, xy, yz, xz]``, engineering shears."""
+        lam, mu = self.lame_lambda, self.lame_mu
+        normal = lam * jnp.ones((3, 3), dtype=lam.dtype) + 2.0 * mu * jnp.eye(3, dtype=lam.dtype)
+        zeros = jnp.zeros((3, 3), dtype=lam.dtype)
+        shear = mu * jnp.eye(3, dtype=lam.dtype)
+        return jnp.block([[normal, zeros], [zeros, shear]])

@@ -63,3 +63,25 @@ def test_sections_are_differentiable_and_jittable():
     np.testing.assert_allclose(jax.jit(torsion_stiffness)(0.5), torsion_stiffness(0.5), rtol=1e-14)
     widths = jnp.linspace(0.1, 2.0, 7)
     np.testing.assert_allclose(jax.vmap(torsion_stiffness)(widths), [torsion_stiffness(w) for w in widths], rtol=1e-12)
+
+
+def test_solid_material_constants_and_voigt_matrix():
+    m = cj.SolidMaterial(E=2.0e11, nu=0.3, density=7800.0)
+    np.testing.assert_allclose(m.lame_mu, 2.0e11 / 2.6)
+    np.testing.assert_allclose(m.lame_lambda, 2.0e11 * 0.3 / (1.3 * 0.4))
+    D = m.voigt_stiffness()
+    c = 2.0e11 / (1.3 * 0.4)
+    np.testing.assert_allclose(D[0, 0], c * 0.7)
+    np.testing.assert_allclose(D[0, 1], c * 0.3)
+    np.testing.assert_allclose(D[3, 3], m.G)
+    np.testing.assert_allclose(D[:3, 3:], 0.0)
+    # uniaxial stress: the compliance D^-1 gives eps_xx = 1/E and eps_yy = -nu/E
+    C = np.linalg.inv(np.asarray(D))
+    np.testing.assert_allclose(C[0, 0], 1.0 / 2.0e11, rtol=1e-12)
+    np.testing.assert_allclose(C[1, 0], -0.3 / 2.0e11, rtol=1e-12)
+    assert m.density.dtype == jnp.float64 and cj.SolidMaterial(E=1.0, nu=0.0).density == 0.0
+    # differentiable in its constants, and batchable
+    g = jax.grad(lambda nu: cj.SolidMaterial(E=1.0, nu=nu).lame_lambda)(0.25)
+    np.testing.assert_allclose(g, (1.0 + 2.0 * 0.25**2) / ((1.25 * 0.5) ** 2), rtol=1e-12)
+    Ds = jax.vmap(lambda E: cj.SolidMaterial(E=E, nu=0.3).voigt_stiffness())(jnp.linspace(1.0, 2.0, 4))
+    assert Ds.shape == (4, 6, 6)
