@@ -76,10 +76,13 @@ def random_element(cls, rng, size=1.0, curved=True):
 
 
 def _edges(cls):
-    from corojax.elements.hexa import HEXA20_EDGES
-    from corojax.elements.tetra import TETRA10_EDGES
+    if cls.n_nodes == 10:
+        from corojax.elements.tetra import TETRA10_EDGES
 
-    return {10: TETRA10_EDGES, 20: HEXA20_EDGES}[cls.n_nodes]
+        return TETRA10_EDGES
+    from corojax.elements.hexa import HEXA20_EDGES
+
+    return HEXA20_EDGES
 
 
 def strained(X0, rng, amplitude, size=1.0):
@@ -89,6 +92,37 @@ def strained(X0, rng, amplitude, size=1.0):
 
 def moved(x, Q, t):
     return x @ np.asarray(Q).T + np.asarray(t)[None, :]
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# independent textbook pieces
+
+
+def voigt_D(E, nu):
+    c = E / ((1 + nu) * (1 - 2 * nu))
+    D = np.zeros((6, 6))
+    D[:3, :3] = c * nu
+    D[np.arange(3), np.arange(3)] = c * (1 - nu)
+    D[np.arange(3, 6), np.arange(3, 6)] = E / (2 * (1 + nu))
+    return D
+
+
+def voigt_B(grad):
+    """6x3 strain-displacement block of one node, order [xx, yy, zz, xy, yz, xz], engineering shears."""
+    gx, gy, gz = grad
+    return np.array([[gx, 0, 0], [0, gy, 0], [0, 0, gz], [gy, gx, 0], [0, gz, gy], [gz, 0, gx]])
+
+
+def solve_linear(K, fixed_nodes, loads):
+    n = K.shape[0] // 3
+    fixed = (3 * np.asarray(fixed_nodes)[:, None] + np.arange(3)).reshape(-1)
+    free = np.setdiff1d(np.arange(3 * n), fixed)
+    f = np.zeros(3 * n)
+    for node, force in loads.items():
+        f[3 * node : 3 * node + 3] = force
+    u = np.zeros(3 * n)
+    u[free] = np.linalg.solve(K[np.ix_(free, free)], f[free])
+    return u.reshape(n, 3)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -354,6 +388,34 @@ def check_force_vs_energy_gradient(cls, exact, seed=6):
     else:
         assert all(b < a for a, b in zip(rel, rel[1:]))
         assert rel[-1] < 1e-2
+
+
+def check_parameter_gradients(cls, seed=10):
+    """``jax.grad`` of the energy and of the force with respect to rest coordinates and material (design use)."""
+    rng = np.random.default_rng(seed)
+    elem = cls()
+    X0 = random_element(cls, rng)
+    x = moved(strained(X0, rng, 0.02), random_rotation(rng), rng.normal(size=3))
+
+    def energy_of(X0, E, nu):
+        return elem.strain_energy(jnp.asarray(x), X0, cj.SolidMaterial(E=E, nu=nu))
+
+    gX, gE, gnu = jax.jit(jax.grad(energy_of, argnums=(0, 1, 2)))(jnp.asarray(X0), MATERIAL.E, MATERIAL.nu)
+    e = float(run_states(cls, x[None], X0)["energy"][0])
+    np.testing.assert_allclose(gE, e / float(MATERIAL.E), rtol=1e-12)  # the energy is linear in E
+    h = 1e-7
+    n = 3 * cls.n_nodes
+    plus = [X0 + h * np.eye(n)[k].reshape(-1, 3) for k in range(n)]
+    minus = [X0 - h * np.eye(n)[k].reshape(-1, 3) for k in range(n)]
+    en = run_states(cls, np.broadcast_to(x, (2 * n,) + x.shape), np.stack(plus + minus))["energy"]
+    fd = ((en[:n] - en[n:]) / (2 * h)).reshape(-1, 3)
+    err = relative(gX, fd)
+    dnu = 1e-6
+    mats = [cj.SolidMaterial(E=MATERIAL.E, nu=MATERIAL.nu + s_) for s_ in (dnu, -dnu)]
+    e_nu = [float(run_states(cls, x[None], X0, m)["energy"][0]) for m in mats]
+    np.testing.assert_allclose(gnu, (e_nu[0] - e_nu[1]) / (2 * dnu), rtol=1e-6)
+    print(f"\n{cls.__name__} grad of the energy w.r.t. rest coordinates vs central differences: rel. {err:.1e}")
+    assert err < 1e-6
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -65,6 +65,11 @@ def test_force_vs_energy_gradient(cls):
 
 
 @pytest.mark.parametrize("cls", ELEMENTS, ids=ids)
+def test_gradients_with_respect_to_rest_shape_and_material(cls):
+    checks.check_parameter_gradients(cls)
+
+
+@pytest.mark.parametrize("cls", ELEMENTS, ids=ids)
 def test_mass_and_gravity(cls):
     checks.check_mass(cls)
 
@@ -79,21 +84,6 @@ def test_jit_vmap_over_1000_elements_keeps_dtype(cls, dtype):
 # independent references: barycentric calculus on straight-edged tetrahedra
 
 
-def voigt_D(E, nu):
-    c = E / ((1 + nu) * (1 - 2 * nu))
-    D = np.zeros((6, 6))
-    D[:3, :3] = c * nu
-    D[np.arange(3), np.arange(3)] = c * (1 - nu)
-    D[np.arange(3, 6), np.arange(3, 6)] = E / (2 * (1 + nu))
-    return D
-
-
-def voigt_B(grad):
-    """6x3 strain-displacement block of one node, order [xx, yy, zz, xy, yz, xz], engineering shears."""
-    gx, gy, gz = grad
-    return np.array([[gx, 0, 0], [0, gy, 0], [0, 0, gz], [gy, gx, 0], [0, gz, gy], [gz, 0, gx]])
-
-
 def barycentric_gradients(X):
     """``grad L_i`` (4, 3) and volume of the tetrahedron with corners ``X`` (4, 3) (Chrono's ``mM`` matrix)."""
     P = np.hstack([np.ones((4, 1)), X[:4]])
@@ -103,8 +93,8 @@ def barycentric_gradients(X):
 
 def tetra4_reference_stiffness(X, E, nu):
     grads, V = barycentric_gradients(X)
-    B = np.hstack([voigt_B(g) for g in grads])
-    return V * B.T @ voigt_D(E, nu) @ B
+    B = np.hstack([checks.voigt_B(g) for g in grads])
+    return V * B.T @ checks.voigt_D(E, nu) @ B
 
 
 def tetra10_gradient_coefficients(X):
@@ -123,13 +113,13 @@ def tetra10_gradient_coefficients(X):
 def tetra10_reference_stiffness(X, E, nu):
     """Exact ``int B^T D B``: ``int L_k L_l dV = V (1 + delta_kl) / 20``."""
     v, V = tetra10_gradient_coefficients(X)
-    D = voigt_D(E, nu)
+    D = checks.voigt_D(E, nu)
     LL = V * (np.ones((4, 4)) + np.eye(4)) / 20.0
     K = np.zeros((30, 30))
     for a, b in itertools.product(range(10), range(10)):
         blk = np.zeros((3, 3))
         for k, l in itertools.product(range(4), range(4)):
-            blk += LL[k, l] * voigt_B(v[a, k]).T @ D @ voigt_B(v[b, l])
+            blk += LL[k, l] * checks.voigt_B(v[a, k]).T @ D @ checks.voigt_B(v[b, l])
         K[3 * a : 3 * a + 3, 3 * b : 3 * b + 3] = blk
     return K
 
@@ -175,7 +165,7 @@ def test_tetra4_stiffness_matches_closed_form():
         K = checks.run_rest(Tetra4, X)["K"]
         K_ref = tetra4_reference_stiffness(X, float(mat.E), float(mat.nu))
         np.testing.assert_allclose(K, K_ref, atol=1e-12 * np.max(np.abs(K_ref)))
-    np.testing.assert_allclose(mat.voigt_stiffness(), voigt_D(float(mat.E), float(mat.nu)), rtol=1e-15)
+    np.testing.assert_allclose(mat.voigt_stiffness(), checks.voigt_D(float(mat.E), float(mat.nu)), rtol=1e-15)
 
 
 def test_tetra10_stiffness_matches_exact_integration():
@@ -283,23 +273,11 @@ def test_patch_of_distorted_tetrahedra(cls):
 # Chrono's demo_FEA_basic (linear statics), brief section 4.4
 
 
-def solve_linear(K, fixed_nodes, loads):
-    n = K.shape[0] // 3
-    fixed = (3 * np.asarray(fixed_nodes)[:, None] + np.arange(3)).reshape(-1)
-    free = np.setdiff1d(np.arange(3 * n), fixed)
-    f = np.zeros(3 * n)
-    for node, force in loads.items():
-        f[3 * node : 3 * node + 3] = force
-    u = np.zeros(3 * n)
-    u[free] = np.linalg.solve(K[np.ix_(free, free)], f[free])
-    return u.reshape(n, 3)
-
-
 def test_chrono_demo_tetra4():
     X = np.array([[0.0, 0, 0], [0, 0, 1], [0, 1, 0], [1, 0, 0]])
     mat = cj.SolidMaterial(E=0.01e9, nu=0.3)
     K = checks.run_rest(Tetra4, X, mat)["K"]
-    u = solve_linear(K, [0, 1, 3], {2: [0.0, 1e4, 0.0]})
+    u = checks.solve_linear(K, [0, 1, 3], {2: [0.0, 1e4, 0.0]})
     print(f"\nChrono demo Tetra4: u3 = {u[2]} (brief: (0, 4.45714e-3, 0))")
     np.testing.assert_allclose(u[2], [0.0, 4.45714e-3, 0.0], atol=1e-8)
 
@@ -311,9 +289,9 @@ def test_chrono_demo_tetra10():
     mat = cj.SolidMaterial(E=207e9, nu=0.3)
     K = checks.run_rest(Tetra10, X, mat)["K"]
     loads = {2: [0.0, -1000.0, 0.0]}
-    u = solve_linear(K, [0, 1, 3], loads)
-    u_ref = solve_linear(tetra10_reference_stiffness(X, 207e9, 0.3), [0, 1, 3], loads)
-    u_chrono = solve_linear(0.25 * K, [0, 1, 3], loads)
+    u = checks.solve_linear(K, [0, 1, 3], loads)
+    u_ref = checks.solve_linear(tetra10_reference_stiffness(X, 207e9, 0.3), [0, 1, 3], loads)
+    u_chrono = checks.solve_linear(0.25 * K, [0, 1, 3], loads)
     print(f"\nChrono demo Tetra10: u3 = {u[2]} (independent: {u_ref[2]}; brief: (-1.3969, -1.6555, -1.3969)e-4;"
           f" with Chrono's K/4: {u_chrono[2]})")
     np.testing.assert_allclose(u, u_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(u_ref)))

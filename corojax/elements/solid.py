@@ -17,10 +17,13 @@ numbering acceptable (Chrono's demo tetrahedron is left-handed); ``det J`` must 
 the deformation gradient at the element centroid, ``F = sum_a x_a (grad_X N_a)^T`` (:func:`polar_rotation`;
 constant for Tetra4). Chrono uses the 4 corners for Tetra10 and a face-centroid Gram-Schmidt frame for hexahedra.
 With node centroids ``xbar``, ``Xbar``, the local displacement is
-``u_a = R^T (x_a - xbar) - (X0_a - Xbar)`` and the internal force (restoring sense is the residual's:
-equilibrium is ``f_int(x) = f_ext``)
+``u_a = R^T (x_a - xbar) - (X0_a - Xbar)`` and the internal force is
 
-    ``f = (I_n (x) R) K0 u``.
+    ``f = (I_n (x) R) K0 u``,
+
+with the sign of :mod:`corojax.assembly`'s residual ``r = f_int - lam f_ext`` (``f = K0 (x - X0)`` to first
+order at rest; Chrono's generalized force is ``-f``). The nonlinear residual is the assembled ``f(x)`` minus the
+loads; its exact Jacobian is the consistent tangent below.
 
 Subtracting the centroids is exact (``K0`` annihilates uniform translations) and avoids round-off when the
 element is far from the origin; ``f`` is exactly objective: ``x -> Q x + t`` gives ``f -> (I (x) Q) f``, ``u`` and
@@ -44,10 +47,10 @@ symmetric); for the other elements ``m`` is of second order in the strain, throu
 
 **Mass** ``M_ab = int rho N_a N_b`` with a rule exact for straight-edged elements (3n, 3n) ``= kron(M_ab, I3)``.
 Lumping: row sums for the linear elements, HRZ (diagonal of the consistent mass scaled to the total mass) for
-the quadratic ones, whose row sums are negative at the corners (Tetra10: ``-rho V / 20``; Hexa20 likewise). Chrono lumps
-``rho V / n`` on every node. Gravity: the consistent ``int rho N_a g`` (corner loads of the quadratic elements
-are then negative or zero, as they must be for a consistent load) or, with ``lumped=True``, ``m_a g`` with the
-lumped masses (use it with lumped-mass dynamics so that a free body falls uniformly).
+the quadratic ones, whose row sums are negative at the corners (Tetra10 ``-rho V / 20``, Hexa20 ``-rho V / 8`` on
+a parallelepiped). Chrono lumps ``rho V / n`` on every node. Gravity: the consistent ``int rho N_a g`` (the same
+negative corner shares: correct for a consistent load, and what the consistent mass needs for a uniform free
+fall) or, with ``lumped=True``, ``m_a g`` with the lumped masses (for lumped-mass dynamics).
 """
 
 from __future__ import annotations
