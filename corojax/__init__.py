@@ -16,6 +16,7 @@ from .dynamics import (  # noqa: E402
     ConsistentMass,
     LumpedMass,
     Modes,
+    PrescribedMotion,
     RayleighDamping,
     TimeTable,
     Trajectory,
@@ -32,6 +33,7 @@ from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, SymmetricCRF
 __version__ = "0.1.0"
 
 __all__ = [
+    "PrescribedMotion",
     "dynamics",
     "simulate",
     "modes",

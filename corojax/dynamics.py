@@ -43,6 +43,14 @@ as ``log(q_n^* q_{n+1})`` (no sequence of exponentials, unlike Chrono) and the e
 stiffness part from the tangent strategy, the inertia and damping parts by ``jax.jacfwd`` through the Newmark
 relations. The predictor assumes constant acceleration. On Newton failure the step is halved (at most
 ``max_cutbacks`` times), then grows back by doubling after each success; output times stay on the ``dt`` grid.
+The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node frames of step ``n + 1``.
+
+**Open problem (measured, not yet explained).** With :class:`LumpedMass` the HHT error decreases as ``h^2``
+(tested). With :class:`ConsistentMass` it does on a rigidly spinning element, but on a soft flexible pendulum
+(``flexible_pendulum(n=4, E=5e5)``, tip at 0.4 s) the differences between runs with halved steps from 5 ms are
+2.6e-4, 9.7e-4, 2.3e-4 m: no clean order. The consistent inertia force equals the Lagrange equations of its
+kinetic energy to 4e-16 and satisfies the power balance, so the suspect is the integration of the coupled
+configuration-dependent mass, not the force.
 """
 
 from __future__ import annotations
@@ -74,6 +82,7 @@ __all__ = [
     "AbstractIntegrator",
     "HHT",
     "TimeTable",
+    "PrescribedMotion",
     "Trajectory",
     "simulate",
     "Modes",
@@ -258,11 +267,35 @@ def _stiffness_damping_element(x, q, v, w, ref, section, c_K):
     return c_K * vjp(K @ d_rate)[0].reshape(-1)
 
 
+class PrescribedMotion(eqx.Module):
+    """Prescribed motion of fully fixed nodes: ``motion(t) -> (x (k, 3) world positions, q (k, 4) unit
+    quaternions)`` for the ``k`` nodes in ``nodes`` (a JAX-traceable function of the time ``t``, e.g. a hub
+    rotating with a given angle history). Velocities and accelerations are its exact time derivatives (forward
+    mode); the reactions at these nodes do work, which the energy bookkeeping does not include. At ``t = 0`` the
+    motion should give the reference state (the simulation starts from ``motion(0)``)."""
+
+    nodes: tuple = eqx.field(static=True)
+    motion: Callable = eqx.field(static=True)
+
+    def state(self, t):
+        """``(x, q, v, w, a, alpha)`` of the prescribed nodes at ``t`` (``w``, ``alpha`` in node axes)."""
+
+        def rates(t):
+            (x, q), (xd, qd) = jax.jvp(self.motion, (t,), (jnp.ones_like(t),))
+            # q' = q (0, w) / 2 for unit q, so w = 2 vec(q^* q') in node axes
+            w = 2.0 * jax.vmap(lambda qi, qdi: rot.quat_mul(rot.quat_conj(qi), qdi)[1:])(q, qd)
+            return (x, q), (xd, w)
+
+        ((x, q), (v, w)), (_, (a, al)) = jax.jvp(rates, (t,), (jnp.ones_like(t),))
+        return x, q, v, w, a, al
+
+
 class _Physics(eqx.Module):
     """Inertia, damping and energies of a model under a mass strategy (all nodes, full dofs ``(n, 6)``)."""
 
     mass: AbstractMass
     damping: RayleighDamping | None
+    motion: PrescribedMotion | None = None
 
     def _has_elements(self, model) -> bool:
         return self.mass.has_element_term and model.beams is not None
@@ -426,9 +459,9 @@ def _free_mask(model: Model) -> Array:
     return jnp.asarray(mask.reshape(model.n_nodes, 6), model.dtype)
 
 
-def _newmark(start: _NodeData, x, q, h, beta, gamma, mask):
+def _newmark(start: _NodeData, x, q, h, beta, gamma, mask, override=None):
     """Velocities and accelerations at ``(x, q)`` from the Newmark relations (translations world, rotations node
-    axes); fixed dofs are held at zero rate."""
+    axes); fixed dofs are held at zero rate, prescribed nodes take ``override = (selected (k, 1), v, w, a, alpha)``."""
     dx = x - start.x
     theta = jax.vmap(lambda q0, q1: rot.quat_log(rot.quat_mul(rot.quat_conj(q0), q1)))(start.q, q)
     c = 1.0 / (beta * h * h)
@@ -436,7 +469,17 @@ def _newmark(start: _NodeData, x, q, h, beta, gamma, mask):
     al = (theta - h * start.w - h * h * (0.5 - beta) * start.alpha) * c * mask[:, 3:]
     v = start.v + h * ((1.0 - gamma) * start.a + gamma * a)
     w = start.w + h * ((1.0 - gamma) * start.alpha + gamma * al)
+    if override is not None:
+        sel, *given = override
+        v, w, a, al = (jnp.where(sel, g, r) for g, r in zip(given, (v, w, a, al)))
     return v, w, a, al
+
+
+def _transport_moments(g, q_from, q_to):
+    """Re-express the node-axis moments of ``g`` (n, 6) from the frames ``q_from`` in the frames ``q_to``,
+    ``R_to^T R_from m`` (forces are world vectors and stay)."""
+    m = jax.vmap(lambda a, b, mi: rot.quat_rotate(rot.quat_mul(rot.quat_conj(b), a), mi))(q_from, q_to, g[:, 3:])
+    return jnp.concatenate([g[:, :3], m], axis=1)
 
 
 def _external(model, q, s):
@@ -463,7 +506,7 @@ class HHT(AbstractIntegrator):
     - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: step halvings allowed per step.
     """
 
-    alpha: float = -0.1
+    alpha: float | Array = -0.1
     tangent: AbstractTangent = AutodiffTangent()
     tol: float = 1e-10
     increment_tol: float = 1e-8
@@ -471,15 +514,17 @@ class HHT(AbstractIntegrator):
     max_cutbacks: int = 8
 
     def __check_init__(self):
-        if not (-1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0):
+        if isinstance(self.alpha, jax.core.Tracer):
+            return
+        if not (-1.0 / 3.0 - 1e-12 <= float(self.alpha) <= 0.0):
             raise ValueError(f"HHT alpha must lie in [-1/3, 0], got {self.alpha}")
 
     @property
-    def gamma(self) -> float:
+    def gamma(self):
         return 0.5 - self.alpha
 
     @property
-    def beta(self) -> float:
+    def beta(self):
         return (1.0 - self.alpha) ** 2 / 4.0
 
     def _run(self, model, physics, load, dt, n_save, save_every, linear_solver):
@@ -495,6 +540,32 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
     d = model.dofs
     nnz = d.pattern_rows.array.shape[0]
     dt = jnp.asarray(dt, dtype)
+    motion = physics.motion
+    if motion is not None:
+        moved = np.asarray(motion.nodes, dtype=np.int64)
+        selected = np.zeros((model.n_nodes, 1), dtype=bool)
+        selected[moved] = True
+        selected = jnp.asarray(selected)
+
+    def prescribed(t):
+        """Full ``(n, .)`` arrays of the prescribed states at ``t`` (zero elsewhere), or None."""
+        if motion is None:
+            return None
+        parts = motion.state(jnp.asarray(t, dtype))
+        zeros = (jnp.zeros((model.n_nodes, 3), dtype), jnp.zeros((model.n_nodes, 4), dtype))
+        full = [jnp.zeros_like(zeros[1] if k == 1 else zeros[0]).at[moved].set(p) for k, p in enumerate(parts)]
+        return full
+
+    def override_at(t):
+        p = prescribed(t)
+        return None if p is None else (selected, p[2], p[3], p[4], p[5])
+
+    def place(x, q, t):
+        """Put the prescribed nodes at their positions at ``t``."""
+        p = prescribed(t)
+        if p is None:
+            return x, q
+        return jnp.where(selected, p[0], x), jnp.where(selected, p[1], q)
 
     def g_of(x, q, v, w, t):
         """``f_int + f_damp - f_ext(t)`` (n, 6) and the norms of f_int and f_ext."""
@@ -505,22 +576,28 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         return g, jnp.maximum(jnp.linalg.norm(fi), jnp.linalg.norm(fe))
 
     def residual(start, g_start, x, q, h, t1):
-        v, w, a, al = _newmark(start, x, q, h, beta, gamma, mask)
+        v, w, a, al = _newmark(start, x, q, h, beta, gamma, mask, override_at(t1))
         f_in = physics.inertia(model, x, q, v, w, a, al)
         g1, scale = g_of(x, q, v, w, t1)
-        r = f_in + (1.0 + alpha) * g1 - alpha * g_start
+        # the moments of step n live in the node frames of step n: carry them into the current frames before
+        # combining (adding vectors of different frames costs the alpha-weighted term an O(h) error)
+        r = f_in + (1.0 + alpha) * g1 - alpha * _transport_moments(g_start, start.q, q)
         scale = jnp.maximum(scale, jnp.linalg.norm(f_in))
         return r.reshape(-1)[free], scale, g1, (v, w, a, al)
 
-    def dynamic_tangent(start, x, q, h, t1):
+    def dynamic_tangent(start, g_start, x, q, h, t1):
         """Values on the pattern of the inertia and damping parts of the effective tangent (exact, jacfwd)."""
         values = jnp.zeros((nnz,), dtype)
 
-        def node_part(du, x0, q0, v0, w0, a0, al0, xi, qi, mi, Ji, mk):
+        ov = override_at(t1)
+
+        def node_part(du, x0, q0, v0, w0, a0, al0, xi, qi, mi, Ji, mk, ovi, gi):
             s = _NodeData(x0[None], q0[None], v0[None], w0[None], a0[None], al0[None])
             xx, qq = _apply(xi[None], qi[None], du[None])
-            v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk[None])
+            ovi = None if ovi is None else jax.tree.map(lambda arr: arr[None], ovi)
+            v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk[None], ovi)
             f = _node_inertia_force(mi, Ji, w[0], a[0], al[0])
+            f = f - alpha * _transport_moments(gi[None], q0[None], qq)[0]
             if physics.damping is not None and physics.damping.mass != 0.0:
                 f = f + (1.0 + alpha) * physics.damping.mass * jnp.concatenate([mi * v[0], Ji @ w[0]])
             return f
@@ -528,7 +605,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         m, J = physics.mass.node_inertia(model)
         zero6 = jnp.zeros((6,), dtype)
         Kn = jax.vmap(lambda *args: jax.jacfwd(node_part)(zero6, *args))(
-            start.x, start.q, start.v, start.w, start.a, start.alpha, x, q, m, J, mask
+            start.x, start.q, start.v, start.w, start.a, start.alpha, x, q, m, J, mask, ov, g_start
         )
         values = values.at[d.node_slots.array].add(Kn.reshape(-1)[d.node_entries.array])
 
@@ -540,10 +617,11 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             conn = model.beams.nodes.array
             se = jax.tree.map(lambda arr: arr[conn], start)
             xe, qe, me = x[conn], q[conn], mask[conn]
+            ove = None if ov is None else jax.tree.map(lambda arr: arr[conn], ov)
 
-            def elem_part(du, s, xi, qi, mk, ref, sec):
+            def elem_part(du, s, xi, qi, mk, ovk, ref, sec):
                 xx, qq = _apply(xi, qi, du.reshape(2, 6))
-                v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk)
+                v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk, ovk)
                 f = jnp.zeros((12,), dtype)
                 if physics.mass.has_element_term:
                     f = f + physics.element_inertia_one(xx, qq, v, w, a, al, ref, sec)
@@ -555,7 +633,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
 
             zero12 = jnp.zeros((12,), dtype)
             Ke = jax.vmap(lambda *args: jax.jacfwd(elem_part)(zero12, *args))(
-                se, xe, qe, me, model.beams.reference, model.beams.section
+                se, xe, qe, me, ove, model.beams.reference, model.beams.section
             )
             values = values + jax.ops.segment_sum(
                 Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
@@ -567,7 +645,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         (one copy of the force kernels in the compiled program), and the correction is skipped once converged."""
         # constant-acceleration predictor
         du0 = jnp.concatenate([h * start.v + 0.5 * h * h * start.a, h * start.w + 0.5 * h * h * start.alpha], axis=1)
-        x, q = _apply(start.x, start.q, du0 * mask)
+        x, q = place(*_apply(start.x, start.q, du0 * mask), t1)
         zero3 = jnp.zeros_like(start.v)
 
         def cond(c):
@@ -583,7 +661,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
 
             def correct(_):
                 values = (1.0 + alpha) * assembly.tangent_values(model, x, q, load(t1), hht.tangent)
-                values = values + dynamic_tangent(start, x, q, h, t1)
+                values = values + dynamic_tangent(start, g_start, x, q, h, t1)
                 du = linear_solver.solve(solver_state, values, -r)
                 singular = ~jnp.all(jnp.isfinite(du))
                 du = jnp.where(singular, jnp.zeros_like(du), du)
@@ -640,7 +718,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         init = (state, g_n, book, t, h, alive, jnp.asarray(0), jnp.asarray(0), RESULTS.successful)
         state, g_n, book, t, h, ok, iters, ncut, status = jax.lax.while_loop(cond, body, init)
         reached = ok & (t >= t_target - 1e-9 * dt)
-        status = RESULTS.where(reached | ~ok, status, RESULTS.successful)
+        status = RESULTS.where(reached, RESULTS.successful, RESULTS.where(status == RESULTS.newton_failed, RESULTS.step_failed, status))
         t = jnp.where(reached, t_target, t)
         return (state, g_n, book, t, h, reached, k + 1), (state, book, t, reached, iters, ncut, status)
 
@@ -677,9 +755,15 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         return carry, (state, book, t, all_ok, iters, ncut, status)
 
     t0 = jnp.zeros((), dtype)
-    x0, q0 = model.x0, model.q0
+    x0, q0 = place(model.x0, model.q0, t0)
     v0, w0 = model.v0 * mask[:, :3], model.w0 * mask[:, 3:]
-    a0, al0 = initial_acceleration(model, physics, load, x0, q0, v0, w0, t0, linear_solver, solver_state)
+    p0 = prescribed(t0)
+    if p0 is not None:
+        v0, w0 = jnp.where(selected, p0[2], v0), jnp.where(selected, p0[3], w0)
+    a0, al0 = initial_acceleration(
+        model, physics, load, x0, q0, v0, w0, t0, linear_solver, solver_state,
+        given=None if p0 is None else (p0[4], p0[5]),
+    )
     start = _NodeData(x0, q0, v0, w0, a0, al0)
     g0, _ = g_of(x0, q0, v0, w0, t0)
     book0 = (jnp.zeros((), dtype), jnp.zeros((), dtype))
@@ -731,9 +815,9 @@ def _energies(model: Model, physics: _Physics, x, q, v, w, book) -> dict:
     }
 
 
-def initial_acceleration(model, physics, load, x, q, v, w, t, linear_solver, solver_state=None):
+def initial_acceleration(model, physics, load, x, q, v, w, t, linear_solver, solver_state=None, given=None):
     """Accelerations consistent with the initial state: ``M [a, alpha] = f_ext - f_int - f_damp - F_inertia(a=0)``
-    on the free dofs (zero on fixed dofs)."""
+    on the free dofs; fixed dofs get zero, or ``given = (a, alpha)`` (full arrays, prescribed nodes)."""
     d = model.dofs
     if solver_state is None:
         solver_state = linear_solver.init(d.pattern())
@@ -742,12 +826,13 @@ def initial_acceleration(model, physics, load, x, q, v, w, t, linear_solver, sol
     fd = physics.damping_force(model, x, q, v, w)
     if fd is not None:
         g = g + fd
-    quad = physics.inertia(model, x, q, v, w, zero, zero)  # velocity terms only
+    a_fixed, al_fixed = (zero, zero) if given is None else given
+    quad = physics.inertia(model, x, q, v, w, a_fixed, al_fixed)  # velocity terms and prescribed accelerations
     rhs = -(g + quad).reshape(-1)[d.free.array]
     values = mass_matrix_values(model, physics.mass, x, q)
     acc = linear_solver.solve(solver_state, values, rhs)
     acc = assembly.expand_free(model, acc)
-    return acc[:, :3], acc[:, 3:]
+    return acc[:, :3] + a_fixed, acc[:, 3:] + al_fixed
 
 
 def _simulate(model, integrator, physics, load, dt, n_save, save_every, linear_solver):
@@ -762,10 +847,11 @@ def simulate(
     t_end: float,
     dt: float,
     *,
-    integrator: AbstractIntegrator | None = None,
-    mass: AbstractMass | None = None,
-    damping: RayleighDamping | None = None,
-    load: Callable | None = None,
+    integrator=None,
+    mass=None,
+    damping=None,
+    load=None,
+    motion=None,
     save_every: int = 1,
     linear_solver: AbstractLinearSolver | None = None,
     throw: bool = True,
@@ -779,6 +865,7 @@ def simulate(
     - ``damping``: :class:`RayleighDamping` or ``None`` (default, undamped).
     - ``load``: load factor of the applied loads as a function of time (a JAX-traceable callable or a
       :class:`TimeTable`); default 1 at all times. Gravity is never scaled.
+    - ``motion``: a :class:`PrescribedMotion` of fully fixed nodes (HHT only), or ``None``.
     - ``save_every``: keep every ``k``-th step (default every step); the number of steps must be a multiple.
     - ``linear_solver``: as in :func:`corojax.solve_static`.
     - ``throw``: raise :class:`corojax.SolverError` (carrying the trajectory) if a step fails.
@@ -808,13 +895,27 @@ def simulate(
     load = _constant_one if load is None else load
     if not callable(load):
         raise ValueError(f"load must be a callable of time or a cj.TimeTable, got {load!r}")
+    if motion is not None:
+        if not isinstance(motion, PrescribedMotion):
+            raise ValueError(f"motion must be a cj.PrescribedMotion, got {motion!r}")
+        if not isinstance(integrator, HHT):
+            raise ValueError("prescribed motion is supported by the HHT integrator only")
+        g2f = model.dofs.global_to_free.array.reshape(model.n_nodes, 6)
+        for node in motion.nodes:
+            if not (isinstance(node, (int, np.integer)) and 0 <= node < model.n_nodes):
+                raise ValueError(f"PrescribedMotion: unknown node id {node!r}")
+            if np.any(g2f[node] >= 0):
+                raise ValueError(f"PrescribedMotion: node {node} must have all six dofs fixed (Scene.fix(node))")
     linear_solver = default_solver() if linear_solver is None else linear_solver
+    if isinstance(integrator, HHT):
+        # alpha as an array leaf: HHT runs with other alphas reuse the compiled program
+        integrator = eqx.tree_at(lambda h: h.alpha, integrator, jnp.asarray(integrator.alpha, model.dtype))
     # dt and the steps per saved row are traced: another dt or t_end with the same number of rows reuses the
     # compiled program
     traj = _simulate_jit(
         model,
         integrator,
-        _Physics(mass, damping),
+        _Physics(mass, damping, motion),
         load,
         jnp.asarray(dt, model.dtype),
         n_steps // save_every,

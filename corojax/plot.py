@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["deformed_shape"]
+__all__ = ["deformed_shape", "trajectory"]
 
 
 def _pyplot():
@@ -53,4 +53,38 @@ def deformed_shape(model, result, path=None, *, title=None, show_path=True):
         ax.set_title(title)
     if path is not None:
         fig.savefig(path, dpi=120, bbox_inches="tight")
+    return fig
+
+
+def trajectory(model, traj, path=None, *, node=None, title=None):
+    """Two panels: the path of one node (default: the last) in its two most-moving world coordinates, and the
+    energy parts of the trajectory over time.
+
+    **Arguments:** ``model``, ``traj`` (:class:`corojax.Trajectory`), ``path`` (file to write; optional), ``node``.
+    **Returns:** the matplotlib Figure.
+    """
+    plt = _pyplot()
+    node = model.n_nodes - 1 if node is None else node
+    x = np.asarray(traj.x[:, node])
+    t = np.asarray(traj.t)
+    span = x.max(axis=0) - x.min(axis=0)
+    i, j = np.sort(np.argsort(span)[-2:])
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    ax1.plot(x[:, i], x[:, j], lw=1.0)
+    ax1.plot(x[0, i], x[0, j], "o", color="k", ms=4)
+    ax1.set_xlabel("xyz"[i])
+    ax1.set_ylabel("xyz"[j])
+    ax1.set_aspect("equal", adjustable="datalim")
+    ax1.set_title(f"path of node {node}")
+    for name, values in traj.energies.items():
+        ax2.plot(t, np.asarray(values), lw=1.0, label=name)
+    ax2.plot(t, np.asarray(traj.energy), "k", lw=1.5, label="total")
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("energy [J]")
+    ax2.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
     return fig

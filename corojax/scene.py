@@ -271,7 +271,7 @@ class Scene:
         Q = _stack_blocks(self._q_blocks, jnp.float64)
         from . import rotations as rot
 
-        v_all = jnp.asarray(vel) + jnp.cross(jnp.asarray(omega), X - jnp.asarray(c))
+        v_all = jnp.asarray(vel)[None, :] + jnp.cross(jnp.asarray(omega)[None, :], X - jnp.asarray(c)[None, :])
         w_all = jax.vmap(lambda q: rot.quat_rotate(rot.quat_conj(q), jnp.asarray(omega, Q.dtype)))(Q)
         concrete = all(_concrete(a) is not None for a in (vel, omega, c)) and _concrete(X) is not None
         for i in range(self.n_nodes):

@@ -23,6 +23,7 @@ __all__ = [
     "CANTILEVER_BETA_L",
     "flexible_pendulum",
     "CANONICAL",
+    "DYNAMIC",
 ]
 
 
@@ -192,4 +193,10 @@ CANONICAL = {
     "bend-45": bend_45,
     "euler-column": euler_column,
     "toggle-frame": toggle_frame,
+}
+
+# dynamic scenes for ``corojax simulate``: name -> (factory, default end time (s), default time step (s))
+DYNAMIC = {
+    "flexible-pendulum": (flexible_pendulum, 4.0, 0.005),
+    "cantilever-free-vibration": (cantilever_free_vibration, 0.25, 2.5e-4),
 }

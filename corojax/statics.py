@@ -35,6 +35,10 @@ class RESULTS(eqx.Enumeration):
         "mechanism (check the supports) or at a bifurcation/limit point (try arc_length)."
     )
     nonfinite_residual = "The residual became non-finite (NaN or inf): check the input values."
+    step_failed = (
+        "A time step did not converge, even after halving it the maximum number of times (max_cutbacks). Try a "
+        "smaller dt, numerical damping (HHT alpha < 0), or more Newton iterations (max_iterations)."
+    )
 
 
 class SolverError(RuntimeError):

@@ -25,3 +25,17 @@ def test_list_and_bad_input(capsys):
     assert "positive integer" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         cli.main(["run", "no-such-scene"])
+
+
+def test_simulate_pendulum_json_and_plot(tmp_path, capsys):
+    png = tmp_path / "pendulum.png"
+    code = cli.main(["simulate", "flexible-pendulum", "--elements", "3", "--t-end", "0.5", "--dt", "0.01",
+                     "--json", "--plot", str(png)])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["success"] and out["reached_t"] == 0.5
+    assert out["tip_final_position"][2] < -0.1  # it has swung down
+    assert out["energy_drift"] < 1e-2
+    assert png.stat().st_size > 10_000
+    assert cli.main(["simulate", "flexible-pendulum", "--dt", "0.3", "--t-end", "1.0"]) == 2
+    assert "whole number" in capsys.readouterr().err

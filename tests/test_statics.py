@@ -233,3 +233,26 @@ def test_line_search_option_reaches_the_same_equilibrium():
     np.testing.assert_allclose(np.asarray(searched.x), np.asarray(plain.x), atol=1e-8)
     print(f"\nbend_45 iterations per step: full Newton {np.asarray(plain.iterations).tolist()}, "
           f"with the energy line search {np.asarray(searched.iterations).tolist()}")
+
+
+def test_self_weight_cantilever_and_point_mass():
+    """Gravity on the beams (half of each element at each end node) and on point masses, scaled by the load
+    factor: tip deflection q L^4 / 8EI + W L^3 / 3EI in the linear regime (the lumped weights converge as h^2)."""
+    sec = cj.BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.01, density=7800.0)
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0, 0, 0], [1.0, 0, 0], n=16, section=sec, up=(0, 1, 0))
+    sc.fix(ids[0])
+    sc.add_mass(ids[-1], 0.5)
+    sc.add_gravity((0.0, -9.81, 0.0))
+    model = sc.build()
+    res = cj.solve_static(model, steps=1)
+    EI = float(sec.E * sec.Iz)
+    q = float(sec.density * sec.A) * 9.81
+    exact = -(q / (8 * EI) + 0.5 * 9.81 / (3 * EI))
+    tip = float(res.x[-1, 1])
+    print(f"\nself weight + tip mass: tip {tip:.6e} vs beam theory {exact:.6e}")
+    assert abs(tip / exact - 1) < 2e-3
+    with pytest.raises(ValueError, match="mass at node"):
+        sc.add_mass(ids[-1], -1.0)
+    with pytest.raises(ValueError, match="symmetric"):
+        sc.add_mass(ids[-1], 1.0, inertia=[[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])

@@ -1,0 +1,417 @@
+"""Dynamics: inertia forces, modes, HHT (frequencies, energy, order, momentum, large rotations), damping, loads.
+
+Every ``simulate`` call compiles once per (model shape, integrator, mass, number of saved rows); ``dt`` and the
+steps per row are traced, so the tests reuse compiled programs where they can. Measured numbers are printed
+(``pytest -s``).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import corojax as cj
+from corojax import dynamics as dyn
+from corojax import rotations as rot
+from corojax.elements import beam
+from corojax.linalg import to_dense
+
+SECTION = cj.BeamSection(E=2.1e11, G=8.0e10, A=3.0e-4, Iy=2.0e-8, Iz=4.5e-8, J=3.0e-8, density=7800.0)
+
+
+def random_quat(rng):
+    v = rng.normal(size=4)
+    return jnp.asarray(v / np.linalg.norm(v))
+
+
+def random_dynamic_state(rng, strain=1e-2):
+    """A rest element with node frames not aligned with it, moved to a strained, rotated configuration, with
+    random rates."""
+    x_a = rng.normal(size=3)
+    d = rng.normal(size=3)
+    d /= np.linalg.norm(d)
+    L = rng.uniform(0.5, 2.0)
+    x0 = jnp.asarray(np.stack([x_a, x_a + L * d]))
+    q0 = jnp.stack([random_quat(rng), random_quat(rng)])
+    ref = beam.beam_reference(x0[0], x0[1], q0[0], q0[1], jnp.asarray(np.cross(d, rng.normal(size=3))))
+    du = rng.normal(size=(2, 6)) * np.array([strain * L] * 3 + [strain] * 3)
+    x, q = dyn._apply(x0, q0, jnp.asarray(du))
+    R = random_quat(rng)
+    x = jax.vmap(lambda xi: rot.quat_rotate(R, xi))(x)
+    q = jax.vmap(lambda qi: rot.quat_mul(R, qi))(q)
+    v, w, a, al = (jnp.asarray(rng.normal(size=(2, 3))) for _ in range(4))
+    return x, q, v, w, a, al, ref
+
+
+@jax.jit
+def _inertia_pair(x, q, v, w, a, al, ref):
+    fast = dyn._element_inertia(lambda xx, qq: beam.velocity_blocks(xx, qq, ref), beam.consistent_mass(ref, SECTION), x, q, v, w, a, al)
+    kin = lambda xx, qq, vv, ww: beam.kinetic_energy(xx, qq, vv, ww, ref, SECTION)  # noqa: E731
+    slow = dyn.inertia_force(kin, x, q, v, w, a, al)
+
+    # dT/dt along the motion (x + t v, q exp(t w), rates + t acc), to check the power balance (v, w) . F = dT/dt
+    def T_along(s):
+        xx, qq = dyn._apply(x, q, s * jnp.concatenate([v, w], axis=1))
+        return kin(xx, qq, v + s * a, w + s * al)
+
+    dT_dt = jax.jvp(T_along, (jnp.zeros(()),), (jnp.ones(()),))[1]
+    return fast, slow, dT_dt
+
+
+def test_element_inertia_matches_lagrange_and_power_balance():
+    rng = np.random.default_rng(0)
+    worst, worst_power = 0.0, 0.0
+    for _ in range(6):
+        x, q, v, w, a, al, ref = random_dynamic_state(rng)
+        fast, slow, dT_dt = _inertia_pair(x, q, v, w, a, al, ref)
+        scale = float(jnp.max(jnp.abs(slow)))
+        worst = max(worst, float(jnp.max(jnp.abs(fast - slow))) / scale)
+        power = float(jnp.sum(fast * jnp.concatenate([v, w], axis=1)))
+        worst_power = max(worst_power, abs(power - float(dT_dt)) / scale)
+    print(f"\nconsistent inertia: structured vs Lagrange (grad/jvp of T) {worst:.2e}; power balance {worst_power:.2e}")
+    assert worst < 1e-11
+    assert worst_power < 1e-11
+
+
+def test_rigid_motion_kinetic_energy_is_exact():
+    """Hermite interpolation reproduces a rigid velocity field: T equals the rigid-body value."""
+    rng = np.random.default_rng(1)
+    x, q, _, _, _, _, ref = random_dynamic_state(rng, strain=0.0)
+    frame = beam.floating_frame(x, q, ref)[0]
+    L = float(ref.length)
+    rho, A = float(SECTION.density), float(SECTION.A)
+    I_local = np.diag([rho * (float(SECTION.Iy) + float(SECTION.Iz)) * L,
+                       rho * A * L**3 / 12 + rho * float(SECTION.Iy) * L,
+                       rho * A * L**3 / 12 + rho * float(SECTION.Iz) * L])
+    # local y/z inertia: the element's y axis carries Iz-bending deflection (along y) -> rotary inertia rho Iz
+    # about z, rho Iy about y
+    I_world = np.asarray(frame) @ I_local @ np.asarray(frame).T
+    omega = rng.normal(size=3)
+    v_c = rng.normal(size=3)
+    center = np.asarray(0.5 * (x[0] + x[1]))
+    v = jnp.asarray(np.stack([v_c + np.cross(omega, np.asarray(xi) - center) for xi in x]))
+    w = jax.vmap(lambda qi: rot.quat_rotate(rot.quat_conj(qi), jnp.asarray(omega)))(q)
+    T = float(beam.kinetic_energy(x, q, v, w, ref, SECTION))
+    exact = 0.5 * rho * A * L * v_c @ v_c + 0.5 * omega @ I_world @ omega
+    print(f"\nrigid kinetic energy {T:.12g} vs exact {exact:.12g}")
+    assert abs(T - exact) <= 1e-12 * exact
+
+
+def test_lumped_node_inertia_matches_lumped_mass():
+    rng = np.random.default_rng(2)
+    x, q, _, _, _, _, ref = random_dynamic_state(rng, strain=0.0)
+    m, J = beam.lumped_node_inertia(ref, SECTION)
+    diag = beam.lumped_mass(ref, SECTION)
+    assert np.isclose(float(m), float(diag[0]), rtol=1e-14)
+    # the node inertias are the element-axis diagonal rotated into node axes: same eigenvalues
+    for k in range(2):
+        assert np.allclose(np.sort(np.linalg.eigvalsh(np.asarray(J[k]))), np.sort(np.asarray(diag[3:6])), rtol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# modes and the time response
+
+
+def _bending_y_modes(md, count=3):
+    shapes = np.asarray(md.shapes)
+    picks = []
+    for i in range(shapes.shape[0]):
+        s = np.abs(shapes[i])
+        if s[:, 1].max() > 10 * max(s[:, 0].max(), s[:, 2].max(), 1e-300):
+            picks.append(i)
+    return picks[:count]
+
+
+@pytest.fixture(scope="module")
+def cantilever():
+    sc = cj.scenes.cantilever_free_vibration(n=20, mode=1)
+    model = sc.build()
+    sec = cj.BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.01, density=7800.0)
+    omega_exact = np.array(cj.scenes.CANTILEVER_BETA_L[:3]) ** 2 * np.sqrt(float(sec.E * sec.Iz) / float(sec.density * sec.A))
+    return model, omega_exact
+
+
+def test_cantilever_frequencies_consistent_and_lumped(cantilever):
+    model, omega_exact = cantilever
+    errors = {}
+    for mass in (cj.ConsistentMass(), cj.LumpedMass()):
+        md = cj.modes(model, 10, mass=mass)
+        picks = _bending_y_modes(md)
+        errors[type(mass).__name__] = np.asarray(md.omega)[picks] / omega_exact - 1.0
+    print(f"\n20-element cantilever, first three bending frequencies vs Euler-Bernoulli closed form: "
+          f"consistent {errors['ConsistentMass']}, lumped {errors['LumpedMass']}")
+    assert np.all(np.abs(errors["ConsistentMass"]) < 5e-3)
+    # lumped mass converges from below, more slowly (measured -0.12 %, -0.41 %, -0.68 %)
+    assert np.all(errors["LumpedMass"] < 0.0) and np.all(np.abs(errors["LumpedMass"]) < 1e-2)
+
+
+def test_time_response_matches_modes(cantilever):
+    """Released with the velocity of closed-form mode k, the discrete modal coordinate oscillates at omega_k."""
+    model, _ = cantilever
+    md = cj.modes(model, 10)
+    picks = _bending_y_modes(md)
+    M = np.asarray(to_dense(model.dofs.pattern(), dyn.mass_matrix_values(model, cj.ConsistentMass())))
+    free = model.dofs.free.array
+    hht = cj.HHT(alpha=0.0)
+    measured = []
+    for k, idx in enumerate(picks, start=1):
+        sc = cj.scenes.cantilever_free_vibration(n=20, mode=k)
+        m_k = sc.build()
+        omega = float(md.omega[idx])
+        period = 2 * np.pi / omega
+        dt = period / 100.0
+        traj = cj.simulate(m_k, 200 * dt, dt, integrator=hht)  # 200 rows: one compiled program for all k
+        dx = np.asarray(traj.x - m_k.x0[None])
+        theta = np.asarray(jax.vmap(jax.vmap(lambda a, b: rot.quat_log(rot.quat_mul(rot.quat_conj(a), b))), in_axes=(None, 0))(m_k.q0, traj.q))
+        u = np.concatenate([dx, theta], axis=2).reshape(dx.shape[0], -1)[:, free]
+        eta = u @ M @ np.asarray(md.shapes[idx]).reshape(-1)[free]
+        t = np.asarray(traj.t)
+        s = np.sign(eta[1:])
+        cross = np.nonzero(s[:-1] != s[1:])[0] + 1
+        tc = t[cross] - eta[cross] * (t[cross + 1] - t[cross]) / (eta[cross + 1] - eta[cross])
+        omega_measured = np.pi / np.mean(np.diff(tc))
+        measured.append(omega_measured / omega - 1.0)
+    print(f"\nmodal coordinate frequency (HHT alpha=0, 100 steps per period) vs modes(): {np.array(measured)}")
+    # trapezoidal rule period elongation (omega h)^2 / 12 = 3.3e-4 at 100 steps per period
+    assert np.all(np.abs(measured) < 1e-3)
+
+
+def test_point_mass_frequency():
+    """A light cantilever with a tip mass: omega = sqrt(3 EI / (m L^3))."""
+    sec = cj.BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.01, density=1e-3)
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0, 0, 0], [1.0, 0, 0], n=4, section=sec, up=(0, 1, 0))
+    sc.fix(ids[0])
+    sc.add_mass(ids[-1], 2.0)
+    md = cj.modes(sc.build(), 2, mass=cj.LumpedMass())
+    exact = np.sqrt(3 * float(sec.E * sec.Iz) / 2.0)
+    picks = _bending_y_modes(md, 1)
+    err = float(md.omega[picks[0]]) / exact - 1
+    print(f"\ntip-mass cantilever frequency error {err:.2e}")
+    assert abs(err) < 1e-4
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# pendulum: energy and order
+
+
+def _period_crossings(traj):
+    tip = np.asarray(traj.x[:, -1, 0])
+    t = np.asarray(traj.t)
+    idx = np.nonzero(np.diff(np.sign(tip)) != 0)[0]
+    return t[idx]
+
+
+@pytest.mark.parametrize("alpha", [0.0, -0.1])
+def test_pendulum_energy(alpha):
+    model = cj.scenes.flexible_pendulum(n=4).build()
+    traj = cj.simulate(model, 20.0, 0.005, integrator=cj.HHT(alpha=alpha), save_every=4)
+    E = np.asarray(traj.energy)
+    scale = np.abs(np.asarray(traj.energies["gravity"])).max()
+    crossings = _period_crossings(traj)
+    swings = (len(crossings)) / 2.0
+    drift = np.abs(E - E[0]).max() / scale
+    growth = (np.maximum.accumulate(E) - E[0]).max() / scale
+    print(f"\npendulum alpha={alpha}: {swings} periods in 20 s, max |E - E0| / max|V_g| = {drift:.2e}, "
+          f"max growth {growth:.2e}, final {(E[-1] - E[0]) / scale:.2e}, Newton iterations per step "
+          f"{float(traj.iterations.sum()) / 4000:.2f}")
+    assert swings >= 10
+    if alpha == 0.0:
+        assert drift < 5e-3
+    else:
+        # numerical dissipation: the energy never rises above its initial value (step to step it may wobble by
+        # the O(h^2) error of the bookkeeping; printed)
+        print(f"  largest step-to-step rise {np.diff(E).max() / scale:.2e}")
+        assert np.all(E <= E[0] + 1e-9 * scale)
+        assert E[-1] < E[0]
+
+
+def test_hht_order_two():
+    """Tip error of a soft pendulum at t = 0.2 s against a run with 16x smaller steps: log-log slope ~2 over four
+    step sizes, for alpha = 0 and -0.1 (lumped mass; see the module docstring of corojax.dynamics for the
+    consistent mass, whose error does not yet decrease cleanly on this problem)."""
+    model = cj.scenes.flexible_pendulum(n=4, E=5e5).build()
+    t_end = 0.2
+    dts = np.array([0.005, 0.0025, 0.00125, 0.000625])
+    slopes = {}
+    for alpha in (0.0, -0.1):
+        hht = cj.HHT(alpha=alpha)
+        # one saved row after the initial state: every dt (and alpha) runs the same compiled program
+        run = lambda dt: cj.simulate(model, t_end, dt, integrator=hht, mass=cj.LumpedMass(),  # noqa: E731
+                                     save_every=int(round(t_end / dt)))
+        ref = run(dts[-1] / 16)
+        errors = [float(jnp.linalg.norm(run(dt).x[-1, -1] - ref.x[-1, -1])) for dt in dts]
+        slopes[alpha] = np.polyfit(np.log(dts), np.log(errors), 1)[0]
+        print(f"\nHHT alpha={alpha} tip errors {np.array(errors)} at dt {dts}: order {slopes[alpha]:.3f}")
+    for slope in slopes.values():
+        assert 1.8 < slope < 2.3
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# free-floating beams: momentum, large rotations
+
+
+def _free_beam(n, spin, center=(0.5, 0.0, 0.0), E=1e6):
+    sec = cj.BeamSection.rectangle(E=E, nu=0.3, width=0.05, height=0.03, density=1000.0)
+    sc = cj.Scene()
+    sc.add_beam_line([0, 0, 0], [1, 0, 0], n=n, section=sec, up=(0, 0, 1))
+    sc.set_rigid_velocity(velocity=(0.1, 0.2, 0.0), angular_velocity=spin, center=center)
+    return sc.build()
+
+
+def _momentum_drift(model, traj, mass):
+    P, L = jax.vmap(lambda x, q, v, w: dyn.momentum(model, x, q, v, w, mass))(traj.x, traj.q, traj.v, traj.w)
+    P, L = np.asarray(P), np.asarray(L)
+    return (np.abs(P - P[0]).max() / np.linalg.norm(P[0]), np.abs(L - L[0]).max() / np.linalg.norm(L[0]))
+
+
+def test_free_beam_momentum():
+    """Lumped mass, HHT alpha=0: linear momentum is exact (self-equilibrated internal forces, constant mass);
+    angular momentum of a tumbling, deforming beam is conserved to O(h^2) (the trapezoidal rule is not the
+    midpoint rule); a spin about the beam's own axis is conserved exactly."""
+    mass = cj.LumpedMass()
+    hht = cj.HHT(alpha=0.0)
+    tumbling = _free_beam(4, spin=(3.0, 0.0, 4.0))
+    drifts = {}
+    for dt in (0.005, 0.0025):
+        traj = cj.simulate(tumbling, 1.0, dt, integrator=hht, mass=mass, save_every=int(round(0.05 / dt)))
+        drifts[dt] = _momentum_drift(tumbling, traj, mass)
+    axial = _free_beam(4, spin=(7.0, 0.0, 0.0))
+    traj = cj.simulate(axial, 1.0, 0.005, integrator=hht, mass=mass, save_every=10)
+    p_axial, l_axial = _momentum_drift(axial, traj, mass)
+    ratio = drifts[0.005][1] / drifts[0.0025][1]
+    print(f"\nfree tumbling beam: (linear, angular) momentum drift {drifts}; angular ratio for h/2 {ratio:.2f}; "
+          f"own-axis spin {p_axial:.1e}, {l_axial:.1e}")
+    for p, _ in drifts.values():
+        assert p < 1e-10
+    assert 3.0 < ratio < 5.0
+    assert p_axial < 1e-10 and l_axial < 1e-10
+
+
+def test_large_rotations_many_turns_stay_stable():
+    """Spun about its axis (16 rad/s) and transversally (5 rad/s) for 10,000 steps: ~40 transverse and ~130 axial
+    turns; quaternions stay unit to 1e-12 and the energy stays bounded."""
+    model = _free_beam(2, spin=(16.0, 0.0, 5.0))
+    traj = cj.simulate(model, 50.0, 0.005, integrator=cj.HHT(alpha=0.0), mass=cj.LumpedMass(), save_every=100)
+    qn = np.abs(np.linalg.norm(np.asarray(traj.q), axis=-1) - 1.0).max()
+    E = np.asarray(traj.energy)
+    print(f"\n10,000 steps: max | |q| - 1 | = {qn:.1e}, energy range / E0 = {(E.max() - E.min()) / E[0]:.2e}, "
+          f"iterations per step {float(traj.iterations.sum()) / 10000:.2f}")
+    assert bool(jnp.all(traj.converged))
+    assert qn < 1e-12
+    assert (E.max() - E.min()) / E[0] < 1e-2
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# damping, loads, initial state
+
+
+def test_rayleigh_damping_ratio_and_energy_balance(cantilever):
+    """Stiffness-proportional damping gives the modal damping ratio zeta = c_K omega / 2 (log decrement of the
+    first mode); kinetic + strain + dissipated work stays constant."""
+    model, _ = cantilever
+    omega = float(cj.modes(model, 1).omega[0])
+    zeta = 0.02
+    damping = cj.RayleighDamping(stiffness=2 * zeta / omega)
+    period = 2 * np.pi / omega
+    dt = period / 100.0
+    traj = cj.simulate(model, 200 * dt, dt, integrator=cj.HHT(alpha=0.0), damping=damping)
+    y = np.asarray(traj.x[:, -1, 1])
+    t = np.asarray(traj.t)
+    peaks = [i for i in range(1, len(y) - 1) if y[i] > y[i - 1] and y[i] >= y[i + 1] and y[i] > 0]
+    decrement = np.log(y[peaks[0]] / y[peaks[1]])
+    zeta_measured = decrement / np.sqrt(4 * np.pi**2 + decrement**2)
+    E = np.asarray(traj.energy)
+    lost = float(traj.energies["damping"][-1])
+    print(f"\nzeta target {zeta}, measured {zeta_measured:.5f} (peaks at {t[peaks[:2]]}); dissipated "
+          f"{lost / E[0]:.3f} of E0, energy balance error {np.abs(E - E[0]).max() / E[0]:.2e}")
+    assert abs(zeta_measured / zeta - 1) < 0.03
+    assert lost > 0.3 * E[0]
+    assert np.abs(E - E[0]).max() < 2e-3 * E[0]
+
+
+def test_stiffness_damping_leaves_rigid_spin_alone():
+    """A stiff beam turning by 1 rad: the damping acts on local deformation rates, so the rotation is not damped
+    (a damping force c_K K0 v with the rest stiffness would be, once the beam has turned)."""
+    model = _free_beam(2, spin=(0.0, 0.0, 2.0), E=1e11)
+    traj = cj.simulate(model, 0.5, 0.005, integrator=cj.HHT(alpha=0.0), mass=cj.LumpedMass(),
+                       damping=cj.RayleighDamping(stiffness=1e-2), save_every=10)
+    lost = float(traj.energies["damping"][-1])
+    E0 = float(traj.energy[0])
+    print(f"\nrigid spin with stiffness damping: dissipated {lost / E0:.2e} of E0")
+    assert lost < 1e-5 * E0  # measured 2.2e-6: the centrifugal stretching of the elastic beam is damped
+
+
+def test_slow_load_ramp_reaches_static_solution():
+    """A tip load ramped (TimeTable) over many periods and held: the response settles on the static solution."""
+    sc = cj.scenes.cantilever_tip_load(n=4, length=1.0, section=cj.BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.01, density=7800.0), load=50.0)
+    model = sc.build()
+    static = cj.solve_static(model, steps=1)
+    omega = float(cj.modes(model, 1).omega[0])
+    period = 2 * np.pi / omega
+    ramp = cj.TimeTable([0.0, 20 * period, 40 * period], [0.0, 1.0, 1.0])
+    traj = cj.simulate(model, 40 * period, period / 20, integrator=cj.HHT(alpha=-0.1), load=ramp, save_every=20)
+    tip = float(traj.x[-1, -1, 2] - model.x0[-1, 2])
+    tip_static = float(static.x[-1, 2] - model.x0[-1, 2])
+    print(f"\nramped load: dynamic tip {tip:.6e}, static {tip_static:.6e}")
+    assert abs(tip / tip_static - 1) < 1e-2
+
+
+def test_initial_acceleration_free_fall_with_lumped_mass():
+    """Released from rest without internal forces, every free node of a lumped model starts at a = g."""
+    model = cj.scenes.flexible_pendulum(n=3).build()
+    phys = dyn._Physics(cj.LumpedMass(), None)
+    a, al = dyn.initial_acceleration(model, phys, dyn._constant_one, model.x0, model.q0, model.v0, model.w0,
+                                     jnp.zeros(()), cj.Dense())
+    assert np.allclose(np.asarray(a[1:]), np.array([0.0, 0.0, -9.81]), atol=1e-12)
+    assert np.allclose(np.asarray(a[0]), 0.0)
+
+
+def test_simulate_rejects_bad_arguments():
+    model = cj.scenes.flexible_pendulum(n=2).build()
+    with pytest.raises(ValueError, match="whole number"):
+        cj.simulate(model, 1.0, 0.3)
+    with pytest.raises(ValueError, match="save_every"):
+        cj.simulate(model, 1.0, 0.1, save_every=3)
+    with pytest.raises(ValueError, match="alpha"):
+        cj.HHT(alpha=0.5)
+    with pytest.raises(ValueError, match="mass"):
+        cj.simulate(model, 1.0, 0.1, mass="lumped")
+    with pytest.raises(ValueError, match="all six dofs"):
+        cj.simulate(model, 1.0, 0.1, motion=cj.PrescribedMotion(nodes=(0,), motion=lambda t: None))
+
+
+def test_prescribed_hub_spin_up_stretches_the_beam():
+    """A beam clamped to a hub spun up smoothly about z (PrescribedMotion) follows the hub and, at constant speed,
+    stretches by the centrifugal load: elongation rho omega^2 L^3 / (3 E) (small-strain bar)."""
+    E, rho, L = 1.0e9, 1000.0, 1.0  # first bending frequency ~50 rad/s, well above the hub speed
+    sec = cj.BeamSection.rectangle(E=E, nu=0.3, width=0.05, height=0.05, density=rho)
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0, 0, 0], [L, 0, 0], n=4, section=sec, up=(0, 0, 1))
+    sc.fix(ids[0])
+    model = sc.build()
+    omega, t_up = 6.0, 1.0
+
+    def angle(t):
+        # smooth spin-up (Simo & Vu-Quoc's profile) to omega at t_up, then constant speed
+        up = omega / t_up * (t**2 / 2 + (t_up / (2 * jnp.pi)) ** 2 * (jnp.cos(2 * jnp.pi * t / t_up) - 1))
+        return jnp.where(t < t_up, up, omega * (t - t_up / 2))
+
+    def hub(t):
+        q = rot.quat_exp(jnp.stack([jnp.zeros_like(t), jnp.zeros_like(t), angle(t)]))
+        return jnp.zeros((1, 3), t.dtype), q[None]
+
+    motion = cj.PrescribedMotion(nodes=(ids[0],), motion=hub)
+    traj = cj.simulate(model, 2.0, 0.002, integrator=cj.HHT(alpha=-0.1), motion=motion, save_every=10)
+    tip = np.asarray(traj.x[:, -1])
+    t = np.asarray(traj.t)
+    late = t > 1.5
+    r = np.linalg.norm(tip[late, :2], axis=1)
+    stretch = r.mean() - L
+    exact = rho * omega**2 * L**3 / (3 * E)
+    tip_angle = np.unwrap(np.arctan2(tip[:, 1], tip[:, 0]))
+    lag = np.abs(tip_angle[late] - np.asarray(angle(jnp.asarray(t[late])))).max()
+    print(f"\nspin-up: elongation {stretch:.4e} vs rho w^2 L^3 / 3E = {exact:.4e}; tip angle lag {lag:.2e} rad")
+    assert abs(stretch / exact - 1) < 0.05
+    assert lag < 2e-2
+    assert np.allclose(np.asarray(traj.x[:, 0]), 0.0)
