@@ -382,7 +382,7 @@ class TimeTable(eqx.Module):
 
     def __init__(self, times, values):
         t = np.asarray(times, dtype=float) if not isinstance(times, jax.Array) else times
-        v = values
+        v = values if isinstance(values, jax.Array) else np.asarray(values, dtype=float)
         if jnp.shape(t) != jnp.shape(v) or jnp.ndim(t) != 1 or jnp.shape(t)[0] < 1:
             raise ValueError(f"TimeTable: times and values must be 1-D of equal length, got {jnp.shape(t)}, {jnp.shape(v)}")
         if isinstance(t, np.ndarray) and np.any(np.diff(t) <= 0):
