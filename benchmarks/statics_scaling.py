@@ -4,6 +4,13 @@ Scene (``--structure``): a comb of 10-element cantilevers or a grillage, in the 
 repeated calls with new load values (no recompilation), Newton iterations, and time per iteration.
 
     python benchmarks/statics_scaling.py [--sizes 10 100 1000 10000 100000] [--tangent crf] [--plot FILE]
+    python benchmarks/statics_scaling.py --breakdown 100000 [--tangent crf] [--repeats 5]
+
+``--breakdown N`` instead times the parts of one Newton iteration at one size, each as its own jitted call on a
+bent state (medians of ``--repeats`` calls): the residual, the element forces alone (no scatter), the tangent
+values (element tangents + assembly) and the element tangents alone, the linear solve with the default solver
+and with ``SparseDirect(refine=False)``, the state update; plus the compile time of the one-element force and
+tangent functions (``jax.jit(...).lower(...).compile()``).
 
 Prints machine-tagged JSON (and writes it to ``--out``).
 """
@@ -110,6 +117,77 @@ def run(n: int, tangent: str, repeats: int, structure: str, steps: int) -> dict:
     }
 
 
+def _median_time(fn, args, repeats: int) -> float:
+    jax.block_until_ready(fn(*args))  # compile + warm up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _compile_time(fn, *args) -> float:
+    t0 = time.perf_counter()
+    jax.jit(fn).lower(*args).compile()
+    return time.perf_counter() - t0
+
+
+def breakdown(n: int, tangent: str, repeats: int, structure: str) -> dict:
+    """Time the parts of one Newton iteration at one model size (see the module docstring)."""
+    import equinox as eqx  # noqa: PLC0415
+    import jax.numpy as jnp  # noqa: PLC0415
+
+    from corojax import assembly  # noqa: PLC0415
+    from corojax.elements import beam  # noqa: PLC0415
+
+    model = build(n, 1.0, structure)
+    tan = TANGENTS[tangent]
+    # a bent state: the converged solution at full load
+    res = cj.solve_static(model, steps=1, tangent=tan, throw=False,
+                          linear_solver=cj.linalg.default_solver())
+    x, q = res.x, res.q
+    lam = jnp.asarray(1.0, model.dtype)
+    conn = model.beams.nodes.array
+    xe, qe = x[conn], q[conn]
+    refs, secs = model.beams.reference, model.beams.section
+
+    residual = eqx.filter_jit(assembly.residual)
+    tangent_values = eqx.filter_jit(assembly.tangent_values)
+    forces = jax.jit(jax.vmap(beam.internal_force))
+    element_tangents = jax.jit(jax.vmap(tan.beam))
+    r = residual(model, x, q, lam)
+    values = tangent_values(model, x, q, lam, tan)
+    out = {
+        "residual_s": _median_time(residual, (model, x, q, lam), repeats),
+        "element_forces_s": _median_time(forces, (xe, qe, refs, secs), repeats),
+        "tangent_values_s": _median_time(lambda *a: tangent_values(*a, tan), (model, x, q, lam), repeats),
+        "element_tangents_s": _median_time(element_tangents, (xe, qe, refs, secs), repeats),
+    }
+    pattern = model.dofs.pattern()
+    for name, solver in (("solve_default_s", cj.linalg.default_solver()),
+                         ("solve_refine_false_s", cj.linalg.SparseDirect(refine=False))):
+        state = solver.init(pattern)
+        solve = eqx.filter_jit(lambda st, v, b, s=solver: s.solve(st, v, b))
+        out[name] = _median_time(solve, (state, values, -r), repeats)
+    du = jnp.full_like(r, 1e-6)
+    out["apply_increment_s"] = _median_time(eqx.filter_jit(assembly.apply_increment), (model, x, q, du), repeats)
+    one = (xe[0], qe[0], jax.tree.map(lambda a: a[0], refs), jax.tree.map(lambda a: a[0], secs))
+    compile_s = {"force": _compile_time(beam.internal_force, *one), "tangent": _compile_time(tan.beam, *one)}
+    if tangent != "autodiff":
+        compile_s["autodiff_tangent"] = _compile_time(beam.autodiff_tangent, *one)
+    return {
+        "elements": model.beams.count,
+        "structure": structure,
+        "free_dofs": model.dofs.n_free,
+        "nnz": int(pattern.nnz),
+        "tangent": tangent,
+        "repeats": repeats,
+        **{k: round(v, 5) for k, v in out.items()},
+        "compile_s": {k: round(v, 3) for k, v in compile_s.items()},
+    }
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000, 100000])
@@ -119,7 +197,18 @@ def main():
     parser.add_argument("--steps", type=int, default=2)
     parser.add_argument("--out", default=None, help="write the JSON here too")
     parser.add_argument("--plot", default=None, help="write a log-log plot (needs matplotlib)")
+    parser.add_argument("--breakdown", type=int, default=None, metavar="N",
+                        help="time the parts of one Newton iteration at N elements instead")
     args = parser.parse_args()
+    if args.breakdown is not None:
+        report = {"benchmark": "statics_scaling_breakdown", **machine(),
+                  **breakdown(args.breakdown, args.tangent, args.repeats, args.structure)}
+        text = json.dumps(report, indent=2)
+        print(text)
+        if args.out:
+            with open(args.out, "w") as fh:
+                fh.write(text)
+        return
     rows = [run(n, args.tangent, args.repeats, args.structure, args.steps) for n in args.sizes]
     big = [r for r in rows if r["elements"] >= 1000]
     exponent = None
