@@ -113,6 +113,7 @@ works inside ``jit`` on a traced pattern (a host callback looks the analysis up)
 from __future__ import annotations
 
 import abc
+import dataclasses
 import hashlib
 import threading
 from typing import Any
@@ -238,6 +239,11 @@ class AbstractLinearSolver(eqx.Module):
     ) -> Float[Array, " n"]:
         """Solve ``A^T x = rhs`` for ``x (n,)``."""
         raise NotImplementedError
+
+    def for_newton(self) -> AbstractLinearSolver:
+        """The solver to use for Newton corrections (same ``init`` state): the next iteration corrects a step's
+        solve error, so a cheaper, less accurate variant may be returned. This one: itself."""
+        return self
 
 
 def _check_inputs(solver: str, pattern: SparsityPattern, values: Array, rhs: Array, dtypes: tuple) -> None:
@@ -413,6 +419,12 @@ class SparseDirect(AbstractLinearSolver):
     singular_rtol: float | None = eqx.field(static=True, default=DEFAULT_SINGULAR_RTOL)
     refine: bool = eqx.field(static=True, default=True)
 
+    def for_newton(self) -> SparseDirect:
+        """Without iterative refinement (half the cost: one factorization instead of two). Newton's residual
+        test decides convergence, and the next iteration corrects the step's error (at most ~2 digits lost on
+        ill-conditioned matrices, module docstring); the singularity check is kept."""
+        return dataclasses.replace(self, refine=False)
+
     def init(self, pattern: SparsityPattern) -> _KLUState:
         _klujax()  # import now, at trace time, never inside the host callback
         n = pattern.n
@@ -478,6 +490,9 @@ class AutoSolver(AbstractLinearSolver):
     threshold: int = eqx.field(static=True, default=120)
     dense: Dense = Dense()
     sparse: SparseDirect = SparseDirect()
+
+    def for_newton(self) -> AutoSolver:
+        return dataclasses.replace(self, dense=self.dense.for_newton(), sparse=self.sparse.for_newton())
 
     def _pick(self, n: int) -> AbstractLinearSolver:
         return self.dense if n <= self.threshold else self.sparse

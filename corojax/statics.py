@@ -218,7 +218,8 @@ def _solve_static(
     line_search_steps: int,
 ) -> StaticResult:
     dtype = model.x0.dtype
-    newton = _Newton(tangent, linear_solver, tol, increment_tol, max_iterations, line_search_steps)
+    # Newton corrections need no refined solves: the residual decides convergence (``for_newton``)
+    newton = _Newton(tangent, linear_solver.for_newton(), tol, increment_tol, max_iterations, line_search_steps)
     solver_state = linear_solver.init(model.dofs.pattern())
     force_scale = _force_scale(model)
     nominal = 1.0 / steps
@@ -296,6 +297,8 @@ def solve_static(
     - ``tangent``: :class:`~corojax.AutodiffTangent` (default: exact, quadratic convergence),
       :class:`~corojax.CRFTangent` or :class:`~corojax.SymmetricCRFTangent`.
     - ``linear_solver``: default :func:`corojax.linalg.default_solver` (dense for small, sparse direct above).
+      The Newton steps use its ``for_newton()`` variant (for :class:`~corojax.linalg.SparseDirect`: without
+      iterative refinement, half the cost; the residual test still decides convergence).
     - ``tol``: converged when ``|r| <= tol * |f_ref|`` (2-norm over free dofs, reference load at factor 1; 1
       if there is no load) AND the last increment ``<= increment_tol`` (max-norm, translations divided by the
       model's length scale, rotations in radians). An increment below ``100 eps`` also counts as converged: the

@@ -433,3 +433,13 @@ def test_wrong_state_raises():
         la.SparseDirect().solve(pattern, values, jnp.ones(60))
     with pytest.raises(TypeError, match="init"):
         la.Dense().solve(la.SparseDirect().init(pattern), values, jnp.ones(60))
+
+
+def test_for_newton_variants():
+    """Newton corrections use SparseDirect without refinement; Dense and custom settings are kept."""
+    sparse = la.SparseDirect(singular_rtol=1e-4)
+    assert sparse.for_newton() == la.SparseDirect(singular_rtol=1e-4, refine=False)
+    dense = la.Dense()
+    assert dense.for_newton() is dense
+    auto = la.AutoSolver(threshold=50).for_newton()
+    assert auto.threshold == 50 and auto.sparse.refine is False and auto.dense == la.Dense()
