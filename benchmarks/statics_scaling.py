@@ -23,9 +23,13 @@ import json
 import os
 import platform
 import statistics
+import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# measure the checkout this script is in, not whichever corojax the environment has installed (editable installs
+# of another worktree come first otherwise: a script's sys.path starts with its own folder)
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
