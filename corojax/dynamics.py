@@ -537,6 +537,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
     mask = _free_mask(model)
     free = model.dofs.free.array
     solver_state = linear_solver.init(model.dofs.pattern())
+    newton_solver = linear_solver.for_newton()  # Newton corrects a step's solve error: no refined solves
     d = model.dofs
     nnz = d.pattern_rows.array.shape[0]
     dt = jnp.asarray(dt, dtype)
@@ -662,7 +663,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             def correct(_):
                 values = (1.0 + alpha) * assembly.tangent_values(model, x, q, load(t1), hht.tangent)
                 values = values + dynamic_tangent(start, g_start, x, q, h, t1)
-                du = linear_solver.solve(solver_state, values, -r)
+                du = newton_solver.solve(solver_state, values, -r)
                 singular = ~jnp.all(jnp.isfinite(du))
                 du = jnp.where(singular, jnp.zeros_like(du), du)
                 xn, qn = assembly.apply_increment(model, x, q, du)
