@@ -8,7 +8,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import assembly, dynamics, elements, linalg, rotations, scenes  # noqa: E402
+from . import assembly, dynamics, elements, first_order, linalg, rotations, scenes  # noqa: E402
 from .dynamics import (  # noqa: E402
     HHT,
     AbstractIntegrator,
@@ -22,6 +22,7 @@ from .dynamics import (  # noqa: E402
     modes,
     simulate,
 )
+from .first_order import Diffrax  # noqa: E402
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
 from .model import Model  # noqa: E402
 from .scene import Scene  # noqa: E402
@@ -44,6 +45,8 @@ __all__ = [
     "AbstractMass",
     "AbstractIntegrator",
     "HHT",
+    "Diffrax",
+    "first_order",
     "AbstractTangent",
     "ArcLengthPath",
     "AutoSolver",

@@ -43,6 +43,10 @@ as ``log(q_n^* q_{n+1})`` (no sequence of exponentials, unlike Chrono) and the e
 stiffness part from the tangent strategy, the inertia and damping parts by ``jax.jacfwd`` through the Newmark
 relations. The predictor assumes constant acceleration. On Newton failure the step is halved (at most
 ``max_cutbacks`` times), then grows back by doubling after each success; output times stay on the ``dt`` grid.
+
+**diffrax** (:class:`corojax.Diffrax`, in :mod:`corojax.first_order`): the same model as a first-order ODE in
+``(x, q, v, w)`` with ``q' = q (0, w) / 2``, solved by any diffrax solver (Tsit5, Dopri8, Kvaerno5, ...) with
+step-size control; a reference and a differentiable alternative to HHT for small or non-stiff models.
 """
 
 from __future__ import annotations

@@ -35,6 +35,14 @@ class RESULTS(eqx.Enumeration):
         "mechanism (check the supports) or at a bifurcation/limit point (try arc_length)."
     )
     nonfinite_residual = "The residual became non-finite (NaN or inf): check the input values."
+    max_steps_reached = (
+        "The ODE solver reached its maximum number of steps before the end time. Increase max_steps of "
+        "cj.Diffrax, loosen the tolerances, or use cj.HHT for stiff structures."
+    )
+    integration_failed = (
+        "The ODE solver failed (step size underflow, non-finite values, or the implicit stages did not "
+        "converge). Check the input values, tighten the root finder, or use cj.HHT."
+    )
 
 
 class SolverError(RuntimeError):
