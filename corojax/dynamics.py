@@ -43,6 +43,7 @@ as ``log(q_n^* q_{n+1})`` (no sequence of exponentials, unlike Chrono) and the e
 stiffness part from the tangent strategy, the inertia and damping parts by ``jax.jacfwd`` through the Newmark
 relations. The predictor assumes constant acceleration. On Newton failure the step is halved (at most
 ``max_cutbacks`` times), then grows back by doubling after each success; output times stay on the ``dt`` grid.
+<<<<<<< HEAD
 The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node frames of step ``n + 1``.
 
 **Open problem (measured, not yet explained).** With :class:`LumpedMass` the HHT error decreases as ``h^2``
@@ -51,6 +52,12 @@ The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node 
 2.6e-4, 9.7e-4, 2.3e-4 m: no clean order. The consistent inertia force equals the Lagrange equations of its
 kinetic energy to 4e-16 and satisfies the power balance, so the suspect is the integration of the coupled
 configuration-dependent mass, not the force.
+=======
+
+**diffrax** (:class:`corojax.Diffrax`, in :mod:`corojax.first_order`): the same model as a first-order ODE in
+``(x, q, v, w)`` with ``q' = q (0, w) / 2``, solved by any diffrax solver (Tsit5, Dopri8, Kvaerno5, ...) with
+step-size control; a reference and a differentiable alternative to HHT for small or non-stiff models.
+>>>>>>> diffrax
 """
 
 from __future__ import annotations

@@ -39,6 +39,14 @@ class RESULTS(eqx.Enumeration):
         "A time step did not converge, even after halving it the maximum number of times (max_cutbacks). Try a "
         "smaller dt, numerical damping (HHT alpha < 0), or more Newton iterations (max_iterations)."
     )
+    max_steps_reached = (
+        "The ODE solver reached its maximum number of steps before the end time. Increase max_steps of "
+        "cj.Diffrax, loosen the tolerances, or use cj.HHT for stiff structures."
+    )
+    integration_failed = (
+        "The ODE solver failed (step size underflow, non-finite values, or the implicit stages did not "
+        "converge). Check the input values, tighten the root finder, or use cj.HHT."
+    )
 
 
 class SolverError(RuntimeError):
