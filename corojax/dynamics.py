@@ -49,9 +49,11 @@ The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node 
 **Open problem (measured, not yet explained).** With :class:`LumpedMass` the HHT error decreases as ``h^2``
 (tested). With :class:`ConsistentMass` it does on a rigidly spinning element, but on a soft flexible pendulum
 (``flexible_pendulum(n=4, E=5e5)``, tip at 0.4 s) the differences between runs with halved steps from 5 ms are
-2.6e-4, 9.7e-4, 2.3e-4 m: no clean order. The consistent inertia force equals the Lagrange equations of its
-kinetic energy to 4e-16 and satisfies the power balance, so the suspect is the integration of the coupled
-configuration-dependent mass, not the force.
+2.6e-4, 9.7e-4, 2.3e-4 m: no clean order, and against :class:`corojax.Diffrax` with Tsit5 (the same inertia
+forces, converged to 1e-10) the HHT tip error stays at 2.2e-4 of the length for dt = 1 ms and 0.5 ms
+(``benchmarks/dynamics_accuracy.py``). The consistent inertia force equals the Lagrange equations of its kinetic
+energy to 4e-16 and satisfies the power balance, so the suspect is HHT's discrete equations with a
+configuration-dependent, rotation-coupled mass (or its convergence test), not the force.
 =======
 
 **diffrax** (:class:`corojax.Diffrax`, in :mod:`corojax.first_order`): the same model as a first-order ODE in
