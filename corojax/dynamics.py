@@ -52,14 +52,11 @@ The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node 
 2.6e-4, 9.7e-4, 2.3e-4 m: no clean order, and against :class:`corojax.Diffrax` with Tsit5 (the same inertia
 forces, converged to 1e-10) the HHT tip error stays at 2.2e-4 of the length for dt = 1 ms and 0.5 ms
 (``benchmarks/dynamics_accuracy.py``). The consistent inertia force equals the Lagrange equations of its kinetic
-energy to 4e-16 and satisfies the power balance, so the suspect is HHT's discrete equations with a
-configuration-dependent, rotation-coupled mass (or its convergence test), not the force.
-=======
-
-**diffrax** (:class:`corojax.Diffrax`, in :mod:`corojax.first_order`): the same model as a first-order ODE in
-``(x, q, v, w)`` with ``q' = q (0, w) / 2``, solved by any diffrax solver (Tsit5, Dopri8, Kvaerno5, ...) with
-step-size control; a reference and a differentiable alternative to HHT for small or non-stiff models.
->>>>>>> diffrax
+energy to 4e-16 and satisfies the power balance. Probable cause (not verified): high-frequency axial and torsion
+modes excited by the release, undamped at alpha = 0, whose phase error ``(omega h)^2 omega t / 12`` is already
+O(1) at these steps, so the error stays at their amplitude until ``h`` is small enough (HHT agrees with Tsit5 to
+9.3e-5 L at dt = 0.25 ms and 6.4e-5 L at 0.2 ms); a bug in HHT's equations for a configuration-dependent mass
+is not excluded.
 """
 
 from __future__ import annotations
