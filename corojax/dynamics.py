@@ -77,7 +77,7 @@ from . import rotations as rot
 from .elements import beam as beam_element
 from .linalg import AbstractLinearSolver, default_solver, to_dense
 from .model import Model
-from .statics import RESULTS, SolverError, _converged, _Outcome
+from .statics import RESULTS, SolverError, _converged, _increment_norm, _Outcome
 from .tangents import AbstractTangent, AutodiffTangent
 
 __all__ = [
@@ -692,10 +692,6 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         v, w, a, al = rates
         return _NodeData(x, q, v, w, a, al), g1, it, status
 
-    def step_once(state, g_start, t, h):
-        new, g1, it, status = newton(state, g_start, h, t + h)
-        return new, g1, it, status
-
     def advance(carry, _):
         """Advance by ``dt`` with sub-steps (halving on failure, doubling back after success)."""
         state, g_n, book, t, h, alive, k = carry
@@ -709,9 +705,9 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             state, g_n, book, t, h, ok, iters, ncut, _ = c
             h_try = jnp.minimum(h, t_target - t)
             h_try = jnp.where(t_target - t - h_try <= 1e-6 * dt, t_target - t, h_try)
-            new, g1, it, status = step_once(state, g_n, t, h_try)
+            new, g1, it, status = newton(state, g_n, h_try, t + h_try)
             good = status == RESULTS.successful
-            book_new = _bookkeeping(book, state, new, g_n, g1, h_try, t, t + h_try)
+            book_new = _bookkeeping(book, state, new, h_try, t, t + h_try)
             keep = lambda a, b: jax.tree.map(lambda u, w_: jnp.where(good, u, w_), a, b)  # noqa: E731
             state = keep(new, state)
             g_n = jnp.where(good, g1, g_n)
@@ -729,16 +725,17 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         t = jnp.where(reached, t_target, t)
         return (state, g_n, book, t, h, reached, k + 1), (state, book, t, reached, iters, ncut, status)
 
-    def external_power(state, s_factor, du6):
-        fe = _external(model, state.q, s_factor) - _external(model, state.q, jnp.zeros_like(s_factor))
+    def applied_work(state, s_factor, du6):
+        """Work of the applied loads (gravity excluded: it has a potential) at ``state`` over ``du6`` (n, 6)."""
+        fe = assembly.external_force(model, state.q, s_factor, jnp.zeros_like(s_factor)).reshape(model.n_nodes, 6)
         return jnp.sum(fe * du6)
 
-    def _bookkeeping(book, s0, s1, g0, g1, h, t0, t1):
+    def _bookkeeping(book, s0, s1, h, t0, t1):
         """Accumulate the work of the applied loads and of damping over a step (trapezoidal rule)."""
         dx = s1.x - s0.x
         theta = jax.vmap(lambda a, b: rot.quat_log(rot.quat_mul(rot.quat_conj(a), b)))(s0.q, s1.q)
         du = jnp.concatenate([dx, theta], axis=1)
-        w_ext = 0.5 * (external_power(s0, load(t0), du) + external_power(s1, load(t1), du))
+        w_ext = 0.5 * (applied_work(s0, load(t0), du) + applied_work(s1, load(t1), du))
         w_damp = jnp.zeros((), dtype)
         if physics.damping is not None:
             f0 = physics.damping_force(model, s0.x, s0.q, s0.v, s0.w)
@@ -802,11 +799,6 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         cutbacks=prepend(jnp.asarray(0, ncut.dtype), ncut),
         status=status,
     )
-
-
-def _increment_norm(model: Model, du: Array) -> Array:
-    per_node = assembly.expand_free(model, du)
-    return jnp.maximum(jnp.max(jnp.abs(per_node[:, :3])) / model.length_scale, jnp.max(jnp.abs(per_node[:, 3:])))
 
 
 def _energies(model: Model, physics: _Physics, x, q, v, w, book) -> dict:
