@@ -8,7 +8,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import assembly, dynamics, elements, first_order, linalg, rotations, scenes  # noqa: E402
+from . import assembly, batch, dynamics, elements, first_order, linalg, rotations, scenes  # noqa: E402
 from .dynamics import (  # noqa: E402
     HHT,
     AbstractIntegrator,
@@ -67,6 +67,7 @@ __all__ = [
     "SymmetricCRFTangent",
     "arc_length",
     "assembly",
+    "batch",
     "elements",
     "linalg",
     "rotations",

@@ -1,0 +1,186 @@
+"""Solves per second for batches of bend_45 variants: one compiled batch call vs a Python loop of single solves,
+and the same batch on one process pinned to one core vs two processes pinned to one core each.
+
+    python benchmarks/batch_throughput.py                      # B = 1, 10, 100, 1000 and the 1 vs 2 process run
+    python benchmarks/batch_throughput.py --sizes 1 10 --scaling-batch 200 --out results.json --plot batch.png
+
+Variants: ``scenes.bend_45(n=8, load=P)`` with P spread over 300..600 (the published load levels), 4 load steps,
+default tangent and solver. Times are medians of ``--repeats`` runs after a first (compiling) call, whose time
+is reported apart as ``first_call_s``. The loop calls ``cj.solve_static`` once per variant on models built
+beforehand (one compiled program reused: only the per-call dispatch and the unbatched run are timed).
+
+Scaling: the batch is split over two processes joined by ``jax.distributed`` (gloo collectives, 127.0.0.1),
+each pinned with ``os.sched_setaffinity`` to its own core, against one process pinned to one core running the
+whole batch; throughput = batch / wall time of the slowest process (the solve call itself, after compilation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import socket
+import statistics
+import subprocess
+import sys
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # this checkout's corojax
+
+
+def machine() -> dict:
+    import jax  # noqa: PLC0415
+
+    return {
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "load_average": os.getloadavg(),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def loads(size: int):
+    import numpy as np  # noqa: PLC0415
+
+    return np.linspace(300.0, 600.0, size)
+
+
+def build(P):
+    import corojax as cj  # noqa: PLC0415
+
+    return cj.scenes.bend_45(n=8, load=P).build()
+
+
+def timed(fn, repeats: int) -> tuple[float, float]:
+    import jax  # noqa: PLC0415
+
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        runs.append(time.perf_counter() - t0)
+    return first, statistics.median(runs)
+
+
+def batch_vs_loop(sizes, repeats: int, steps: int) -> list[dict]:
+    import jax  # noqa: PLC0415
+    import jax.numpy as jnp  # noqa: PLC0415
+
+    import corojax as cj  # noqa: PLC0415
+
+    rows = []
+    for size in sizes:
+        models = jax.vmap(build)(jnp.asarray(loads(size)))
+        first, batch = timed(lambda: cj.batch.solve_static(models, steps=steps).x, repeats)
+        singles = [build(float(P)) for P in loads(size)]
+        loop_first, loop = timed(lambda: [cj.solve_static(m, steps=steps).x for m in singles], max(1, repeats // 2))
+        res = cj.batch.solve_static(models, steps=steps)
+        rows.append(
+            {
+                "batch": size,
+                "first_call_s": first,
+                "batch_s": batch,
+                "loop_s": loop,
+                "loop_first_call_s": loop_first,
+                "solves_per_s_batch": size / batch,
+                "solves_per_s_loop": size / loop,
+                "speedup": loop / batch,
+                "failed": int(cj.batch.failed(res).size),
+            }
+        )
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    return rows
+
+
+def worker(argv) -> None:
+    """One process of the scaling run: ``--worker RANK NPROC PORT BATCH STEPS REPEATS``."""
+    rank, nproc, port, size, steps, repeats = (int(a) for a in argv)
+    os.sched_setaffinity(0, {rank % os.cpu_count()})
+    import jax  # noqa: PLC0415
+
+    if nproc > 1:
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        jax.distributed.initialize(f"127.0.0.1:{port}", num_processes=nproc, process_id=rank)
+    import jax.numpy as jnp  # noqa: PLC0415
+
+    import corojax as cj  # noqa: PLC0415
+
+    models = jax.vmap(build)(jnp.asarray(loads(size)))
+    first, run = timed(lambda: cj.batch.solve_static(models, steps=steps, devices=jax.devices()).x, repeats)
+    print(json.dumps({"rank": rank, "first_call_s": first, "run_s": run}), flush=True)
+
+
+def scaling(size: int, steps: int, repeats: int) -> dict:
+    out = {}
+    for nproc in (1, 2):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        args = [str(a) for a in (nproc, port, size, steps, repeats)]
+        procs = [
+            subprocess.Popen(
+                [sys.executable, __file__, "--worker", str(rank), *args], stdout=subprocess.PIPE, text=True
+            )
+            for rank in range(nproc)
+        ]
+        reports = [json.loads(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+        wall = max(r["run_s"] for r in reports)
+        out[f"{nproc}_process"] = {"run_s": wall, "solves_per_s": size / wall, "workers": reports}
+    out["ratio"] = out["2_process"]["solves_per_s"] / out["1_process"]["solves_per_s"]
+    out["batch"] = size
+    return out
+
+
+def plot(rows, path: str) -> None:
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    b = [r["batch"] for r in rows]
+    ax.loglog(b, [r["solves_per_s_batch"] for r in rows], "o-", label="one batched call")
+    ax.loglog(b, [r["solves_per_s_loop"] for r in rows], "s--", label="Python loop of single solves")
+    ax.set_xlabel("variants of bend_45 (8 elements)")
+    ax.set_ylabel("solves per second")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--worker":
+        worker(sys.argv[2:])
+        return
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 10, 100, 1000])
+    parser.add_argument("--scaling-batch", type=int, default=1000, help="0 skips the 1 vs 2 process run")
+    parser.add_argument("--steps", type=int, default=4)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out")
+    parser.add_argument("--plot")
+    args = parser.parse_args()
+    report = {"benchmark": "batch_throughput", "machine": machine(), "rows": batch_vs_loop(args.sizes, args.repeats, args.steps)}
+    if args.scaling_batch:
+        report["scaling"] = scaling(args.scaling_batch, args.steps, args.repeats)
+    text = json.dumps(report, indent=2)
+    print(text)
+    if args.out:
+        with open(args.out + ".tmp", "w") as f:
+            f.write(text)
+        os.replace(args.out + ".tmp", args.out)
+    if args.plot:
+        plot(report["rows"], args.plot)
+
+
+if __name__ == "__main__":
+    main()
