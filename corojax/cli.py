@@ -1,6 +1,13 @@
-"""``corojax`` command line: run canonical scenes.
+"""``corojax`` command line: run canonical scenes and scene files (:mod:`corojax.scene_file`).
 
-Exit codes: 0 success, 1 the solver failed (result reported), 2 bad input (message, no traceback).
+    corojax list                               canonical scenes with one-line descriptions
+    corojax run bend-45 --elements 16 --json   a canonical scene (static solve)
+    corojax run examples/space_frame.toml      a scene file: static, arc-length or dynamic as its [analysis] says
+    corojax info examples/space_frame.toml     counts of nodes, elements and dofs
+    corojax simulate flexible-pendulum         a dynamic canonical scene (HHT)
+
+Exit codes: 0 success, 1 the solver failed (result reported), 2 bad input (one line on stderr, no traceback):
+unknown scene, missing or unreadable file, malformed TOML, invalid scene.
 """
 
 from __future__ import annotations
@@ -19,32 +26,19 @@ def _tangent(name):
     return {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}[name]
 
 
-def _run(args) -> int:
+def _static_report(label: str, model, result, steps: int, tangent: str, tip: int, seconds: float, args) -> int:
+    """Print (or JSON-dump) a static solve's summary; the exit code."""
     import numpy as np
 
-    import corojax as cj
-    from corojax import scenes
-
-    factory = scenes.CANONICAL[args.scene]
-    kwargs = {}
-    if args.elements is not None:
-        kwargs["n"] = args.elements
-    scene = factory(**kwargs)
-    model = scene.build()
-    t0 = time.perf_counter()
-    result = cj.solve_static(model, steps=args.steps, tangent=_tangent(args.tangent), throw=False)
-    result.x.block_until_ready()
-    t1 = time.perf_counter()
-    tip = model.n_nodes - 1
     x_tip = np.asarray(result.x[tip])
     u_tip = x_tip - np.asarray(model.x0[tip])
     summary = {
-        "scene": args.scene,
+        "scene": label,
         "nodes": model.n_nodes,
         "elements": model.beams.count,
         "free_dofs": model.dofs.n_free,
-        "steps": args.steps,
-        "tangent": args.tangent,
+        "steps": steps,
+        "tangent": tangent,
         "success": bool(result.success),
         "message": result.message,
         "load_factor": float(result.load_factor),
@@ -52,55 +46,39 @@ def _run(args) -> int:
         "tip_node": tip,
         "tip_position": x_tip.tolist(),
         "tip_displacement": u_tip.tolist(),
-        "wall_time_s": round(t1 - t0, 3),
+        "wall_time_s": round(seconds, 3),
     }
     if args.plot:
         from corojax import plot
 
-        plot.deformed_shape(model, result, args.plot, title=args.scene)
+        plot.deformed_shape(model, result, args.plot, title=label)
         summary["plot"] = args.plot
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"{args.scene}: {summary['elements']} elements, {summary['free_dofs']} free dofs, {args.steps} load steps")
+        print(f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, {steps} load steps")
         status = "converged" if summary["success"] else f"FAILED: {summary['message']}"
         print(f"  {status} at load factor {summary['load_factor']:.6g}; Newton iterations per step {summary['newton_iterations']}")
-        print(f"  tip node {tip}: position {np.array2string(x_tip, precision=6)}  displacement {np.array2string(u_tip, precision=6)}")
+        print(f"  node {tip}: position {np.array2string(x_tip, precision=6)}  displacement {np.array2string(u_tip, precision=6)}")
         print(f"  wall time {summary['wall_time_s']} s (compile included)")
         if args.plot:
             print(f"  figure written to {args.plot}")
     return 0 if summary["success"] else 1
 
 
-def _simulate(args) -> int:
+def _dynamic_report(label: str, model, traj, settings: dict, tip: int, seconds: float, args) -> int:
+    """Print (or JSON-dump) a time integration's summary; the exit code."""
     import numpy as np
 
-    import corojax as cj
-    from corojax import scenes
-
-    factory, t_end, dt = scenes.DYNAMIC[args.scene]
-    t_end = args.t_end if args.t_end is not None else t_end
-    dt = args.dt if args.dt is not None else dt
-    kwargs = {} if args.elements is None else {"n": args.elements}
-    model = factory(**kwargs).build()
-    mass = cj.ConsistentMass() if args.mass == "consistent" else cj.LumpedMass()
-    t0 = time.perf_counter()
-    traj = cj.simulate(model, t_end, dt, integrator=cj.HHT(alpha=args.alpha), mass=mass, throw=False)
-    traj.x.block_until_ready()
-    t1 = time.perf_counter()
     E = np.asarray(traj.energy)
     scale = max(float(np.max(np.abs(np.asarray(v)))) for v in traj.energies.values())
-    tip = model.n_nodes - 1
     reached = np.asarray(traj.converged)
     last = int(np.nonzero(reached)[0][-1])
     summary = {
-        "scene": args.scene,
+        "scene": label,
         "elements": model.beams.count,
         "free_dofs": model.dofs.n_free,
-        "t_end": t_end,
-        "dt": dt,
-        "integrator": f"HHT(alpha={args.alpha})",
-        "mass": args.mass,
+        **settings,
         "success": bool(traj.success),
         "message": traj.message,
         "reached_t": float(traj.t[last]),
@@ -109,21 +87,21 @@ def _simulate(args) -> int:
         "tip_node": tip,
         "tip_final_position": np.asarray(traj.x[last, tip]).tolist(),
         "energy_drift": float(np.max(np.abs(E[: last + 1] - E[0])) / scale) if scale > 0 else 0.0,
-        "wall_time_s": round(t1 - t0, 3),
+        "wall_time_s": round(seconds, 3),
     }
     if args.plot:
         from corojax import plot
 
-        plot.trajectory(model, traj, args.plot, title=args.scene)
+        plot.trajectory(model, traj, args.plot, node=tip, title=label)
         summary["plot"] = args.plot
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"{args.scene}: {summary['elements']} elements, {summary['free_dofs']} free dofs, "
-              f"t_end {t_end} s, dt {dt} s, {summary['integrator']}, {args.mass} mass")
+        print(f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, "
+              f"t_end {settings['t_end']} s, dt {settings['dt']} s, {settings['integrator']}, {settings['mass']} mass")
         status = "completed" if summary["success"] else f"FAILED at t = {summary['reached_t']:.6g}: {summary['message']}"
         print(f"  {status}; {summary['newton_iterations']} Newton iterations, {summary['cutbacks']} step cut-backs")
-        print(f"  tip node {tip} final position {np.array2string(np.asarray(summary['tip_final_position']), precision=6)}")
+        print(f"  node {tip} final position {np.array2string(np.asarray(summary['tip_final_position']), precision=6)}")
         print(f"  energy drift max|E - E0| / max|part| = {summary['energy_drift']:.2e}")
         print(f"  wall time {summary['wall_time_s']} s (compile included)")
         if args.plot:
@@ -131,16 +109,152 @@ def _simulate(args) -> int:
     return 0 if summary["success"] else 1
 
 
+def _timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    out.x.block_until_ready()
+    return out, time.perf_counter() - t0
+
+
+def _integrate(model, t_end: float, dt: float, alpha: float, mass: str, damping=None, save_every: int = 1):
+    import corojax as cj
+
+    mass_model = cj.ConsistentMass() if mass == "consistent" else cj.LumpedMass()
+    settings = {"t_end": t_end, "dt": dt, "integrator": f"HHT(alpha={alpha})", "mass": mass}
+    run = lambda: cj.simulate(  # noqa: E731
+        model, t_end, dt, integrator=cj.HHT(alpha=alpha), mass=mass_model, damping=damping, save_every=save_every, throw=False
+    )
+    return settings, *_timed(run)
+
+
+def _run(args) -> int:
+    import os
+
+    import corojax as cj
+    from corojax import scenes
+
+    if args.scene not in scenes.CANONICAL:
+        if args.scene.endswith(".toml") or os.path.sep in args.scene or os.path.exists(args.scene):
+            return _run_file(args)
+        raise ValueError(f"unknown scene {args.scene!r}: give a canonical scene ({', '.join(sorted(scenes.CANONICAL))}) or a .toml file")
+    kwargs = {} if args.elements is None else {"n": args.elements}
+    model = scenes.CANONICAL[args.scene](**kwargs).build()
+    steps = 10 if args.steps is None else args.steps
+    tangent = args.tangent or "autodiff"
+    result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False))
+    return _static_report(args.scene, model, result, steps, tangent, model.n_nodes - 1, seconds, args)
+
+
+def _run_file(args) -> int:
+    import corojax as cj
+
+    if args.elements is not None:
+        raise ValueError("--elements applies to canonical scenes; a scene file sets its own mesh")
+    scene = cj.Scene.from_toml(args.scene)
+    analysis = dict(scene.analysis)
+    label = analysis.pop("title", args.scene)
+    model = scene.build()
+    tip = analysis.pop("report", model.n_nodes - 1)
+    kind = analysis.pop("type")
+    if kind == "dynamic":
+        damping = analysis.get("damping")
+        settings, traj, seconds = _integrate(
+            model, float(analysis["t_end"]), float(analysis["dt"]), float(analysis.get("alpha", -0.1)),
+            analysis.get("mass", "consistent"), None if damping is None else cj.RayleighDamping(**damping),
+            int(analysis.get("save_every", 1)),
+        )
+        return _dynamic_report(label, model, traj, settings, tip, seconds, args)
+    tangent = args.tangent or analysis.pop("tangent", "autodiff")
+    analysis.pop("tangent", None)
+    if kind == "arc_length":
+        path, seconds = _timed(lambda: cj.arc_length(model, tangent=_tangent(tangent), throw=False, **analysis))
+        return _arc_report(label, model, path, tip, seconds, args)
+    steps = int(analysis.pop("steps", 10)) if args.steps is None else args.steps
+    result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False, **analysis))
+    return _static_report(label, model, result, steps, tangent, tip, seconds, args)
+
+
+def _arc_report(label: str, model, path, tip: int, seconds: float, args) -> int:
+    import numpy as np
+
+    n = int(path.n_steps)
+    lam = np.asarray(path.load_factor)[:n]
+    u = np.asarray(path.x)[:n, tip] - np.asarray(model.x0[tip])
+    summary = {
+        "scene": label,
+        "elements": model.beams.count,
+        "free_dofs": model.dofs.n_free,
+        "success": bool(path.success),
+        "message": path.message,
+        "steps": n,
+        "max_load_factor": float(lam.max()) if n else 0.0,
+        "final_load_factor": float(lam[-1]) if n else 0.0,
+        "tip_node": tip,
+        "tip_displacement": u.tolist(),
+        "load_factor": lam.tolist(),
+        "wall_time_s": round(seconds, 3),
+    }
+    if args.plot:
+        from corojax import plot
+
+        plot.load_displacement(lam, np.linalg.norm(u, axis=1), args.plot, title=label, xlabel=f"|u| of node {tip}")
+        summary["plot"] = args.plot
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        status = "completed" if summary["success"] else f"FAILED: {summary['message']}"
+        print(f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, arc-length continuation")
+        print(f"  {status}; {n} steps, largest load factor {summary['max_load_factor']:.6g}, last {summary['final_load_factor']:.6g}")
+        print(f"  wall time {summary['wall_time_s']} s (compile included)")
+        if args.plot:
+            print(f"  figure written to {args.plot}")
+    return 0 if summary["success"] else 1
+
+
+def _simulate(args) -> int:
+    from corojax import scenes
+
+    factory, t_end, dt = scenes.DYNAMIC[args.scene]
+    t_end = args.t_end if args.t_end is not None else t_end
+    dt = args.dt if args.dt is not None else dt
+    kwargs = {} if args.elements is None else {"n": args.elements}
+    model = factory(**kwargs).build()
+    settings, traj, seconds = _integrate(model, t_end, dt, args.alpha, args.mass)
+    return _dynamic_report(args.scene, model, traj, settings, model.n_nodes - 1, seconds, args)
+
+
+def _info(args) -> int:
+    import corojax as cj
+
+    scene = cj.Scene.from_toml(args.file)
+    model = scene.build()
+    info = {
+        "file": args.file,
+        "title": scene.analysis.get("title"),
+        "nodes": model.n_nodes,
+        "beams": model.beams.count if model.beams is not None else 0,
+        "dofs": model.dofs.n_dofs,
+        "free_dofs": model.dofs.n_free,
+        "analysis": scene.analysis.get("type"),
+    }
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        for k, v in info.items():
+            print(f"{k:10s} {v}")
+    return 0
+
+
 def main(argv=None) -> int:
     from corojax.scenes import CANONICAL, DYNAMIC
 
     parser = argparse.ArgumentParser(prog="corojax", description="Differentiable co-rotational FE in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run a canonical scene (static solve)")
-    run.add_argument("scene", choices=sorted(CANONICAL))
-    run.add_argument("--elements", type=int, default=None, help="number of elements")
-    run.add_argument("--steps", type=int, default=10, help="load steps")
-    run.add_argument("--tangent", choices=["autodiff", "crf", "symmetric"], default="autodiff")
+    run = sub.add_parser("run", help="run a canonical scene (static solve) or a scene file (its [analysis])")
+    run.add_argument("scene", help=f"a canonical scene ({', '.join(sorted(CANONICAL))}) or a .toml scene file")
+    run.add_argument("--elements", type=int, default=None, help="number of elements (canonical scenes)")
+    run.add_argument("--steps", type=int, default=None, help="load steps (default 10, or the file's)")
+    run.add_argument("--tangent", choices=["autodiff", "crf", "symmetric"], default=None, help="default autodiff")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the deformed shape")
     sim = sub.add_parser("simulate", help="run a dynamic scene (HHT time integration)")
@@ -153,6 +267,9 @@ def main(argv=None) -> int:
     sim.add_argument("--json", action="store_true", help="print a JSON summary")
     sim.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the tip path and the energies")
     sub.add_parser("list", help="list the canonical scenes")
+    info = sub.add_parser("info", help="counts of nodes, elements and dofs of a scene file")
+    info.add_argument("file")
+    info.add_argument("--json", action="store_true", help="print JSON")
     args = parser.parse_args(argv)
     try:
         if args.command == "list":
@@ -163,8 +280,10 @@ def main(argv=None) -> int:
             return 0
         if args.command == "simulate":
             return _simulate(args)
+        if args.command == "info":
+            return _info(args)
         return _run(args)
-    except (ValueError, ImportError) as err:
+    except (ValueError, ImportError, OSError) as err:
         print(f"corojax: error: {err}", file=sys.stderr)
         return 2
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["deformed_shape", "trajectory"]
+__all__ = ["deformed_shape", "trajectory", "load_displacement"]
 
 
 def _pyplot():
@@ -84,6 +84,26 @@ def trajectory(model, traj, path=None, *, node=None, title=None):
     ax2.legend(fontsize=8)
     if title:
         fig.suptitle(title)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig
+
+
+def load_displacement(load_factor, displacement, path=None, *, title=None, xlabel="displacement"):
+    """Load factor against a displacement measure along a path (e.g. :func:`corojax.arc_length`).
+
+    **Arguments:** ``load_factor`` ``(k,)``, ``displacement`` ``(k,)``, ``path`` (file to write; optional).
+    **Returns:** the matplotlib Figure.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 4))
+    ax.plot(np.asarray(displacement), np.asarray(load_factor), "o-", ms=3, lw=1.2)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("load factor")
+    ax.grid(alpha=0.3)
+    if title:
+        ax.set_title(title)
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=120)

@@ -101,6 +101,7 @@ class Scene:
         self._gravity: list = []
         self._masses: list[tuple[int, object, object]] = []  # (node, mass, inertia (3, 3) node axes)
         self._velocities: dict[int, tuple[object, object]] = {}  # node -> (v world, w node axes)
+        self.analysis: dict | None = None  # the [analysis] table of a scene file (Scene.from_toml)
 
     # ------------------------------------------------------------------ nodes
     @property
@@ -277,6 +278,24 @@ class Scene:
         for i in range(self.n_nodes):
             vi, wi = (np.asarray(v_all[i]), np.asarray(w_all[i])) if concrete else (v_all[i], w_all[i])
             self._velocities[i] = (vi, wi)
+
+    # ------------------------------------------------------------------ scene files
+    @classmethod
+    def from_toml(cls, path) -> Scene:
+        """Read a scene file (format: :mod:`corojax.scene_file`); its ``[analysis]`` table is kept in
+        ``scene.analysis`` (a dict; ``{"type": "static"}`` when the file has none)."""
+        from . import scene_file  # noqa: PLC0415
+
+        scene, analysis = scene_file.read(path)
+        scene.analysis = analysis
+        return scene
+
+    def to_toml(self, path, analysis: dict | None = None) -> None:
+        """Write the scene's exact state to a TOML scene file (atomically), with ``analysis`` (default: the table
+        read by :meth:`from_toml`, if any); ``Scene.from_toml(path)`` builds the same Model."""
+        from . import scene_file  # noqa: PLC0415
+
+        scene_file.write(self, path, self.analysis if analysis is None else analysis)
 
     # ------------------------------------------------------------------ build
     def build(self, dtype=None) -> Model:

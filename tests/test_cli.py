@@ -1,7 +1,12 @@
 """The command line: canonical scenes, JSON summary, figure, clean errors."""
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from corojax import cli
@@ -23,8 +28,10 @@ def test_list_and_bad_input(capsys):
     assert "bend-45" in capsys.readouterr().out
     assert cli.main(["run", "cantilever-tip-load", "--elements", "0"]) == 2
     assert "positive integer" in capsys.readouterr().err
+    assert cli.main(["run", "no-such-scene"]) == 2
+    assert "unknown scene 'no-such-scene'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        cli.main(["run", "no-such-scene"])
+        cli.main(["frobnicate"])
 
 
 def test_simulate_pendulum_json_and_plot(tmp_path, capsys):
@@ -39,3 +46,43 @@ def test_simulate_pendulum_json_and_plot(tmp_path, capsys):
     assert png.stat().st_size > 10_000
     assert cli.main(["simulate", "flexible-pendulum", "--dt", "0.3", "--t-end", "1.0"]) == 2
     assert "whole number" in capsys.readouterr().err
+
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def test_run_scene_file_end_to_end_in_a_subprocess(tmp_path):
+    """`corojax run FILE --json --plot` as a user runs it: the arc file is the 45-degree bend (8 elements)."""
+    png = tmp_path / "arc.png"
+    proc = subprocess.run(
+        [sys.executable, "-m", "corojax.cli", "run", str(EXAMPLES / "arc_cantilever.toml"), "--json", "--plot", str(png)],
+        capture_output=True, text=True, timeout=600, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout)
+    assert out["success"] and out["scene"] == "45-degree bend" and out["elements"] == 8 and out["tip_node"] == 8
+    published = np.array([15.79, 47.23, 53.37])  # Simo & Vu-Quoc (1986) at P = 600, this package's axes
+    assert np.linalg.norm(np.array(out["tip_position"]) - published) / np.linalg.norm(published) < 0.01
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_run_and_info_space_frame(capsys):
+    assert cli.main(["info", str(EXAMPLES / "space_frame.toml"), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert (info["nodes"], info["beams"], info["dofs"], info["free_dofs"]) == (30, 30, 180, 156)
+    assert cli.main(["run", str(EXAMPLES / "space_frame.toml"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["success"] and out["tip_node"] == 15 and out["newton_iterations"][0] >= 1
+    u = np.array(out["tip_displacement"])
+    assert u[0] > 0 and u[1] > 0 and u[2] < 0  # the loaded corner moves with its load
+
+
+def test_bad_scene_files_exit_2_with_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sections.a]\nE = 1.0e7\nG = \n")
+    typo = tmp_path / "typo.toml"
+    typo.write_text('[[nodes]]\nx = [0.0, 0.0, 0.0]\n[[loads]]\nnode = 0\nforse = [1.0, 0.0, 0.0]\n')
+    for path, expect in ((tmp_path / "missing.toml", "No such file"), (bad, "malformed TOML"), (typo, "unknown key(s) forse")):
+        assert cli.main(["run", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert expect in err and err.count("\n") == 1, err

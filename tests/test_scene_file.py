@@ -1,0 +1,108 @@
+"""TOML scene files: the format builds what the Python API builds, round-trips exactly, and rejects bad input."""
+
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+import corojax as cj
+from corojax import scene_file
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def _same_models(a, b, atol=0.0):
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    assert jax.tree.structure(a) == jax.tree.structure(b)
+    for x, y in zip(la, lb):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=0, atol=atol)
+
+
+def test_arc_file_is_the_45_degree_bend():
+    scene = cj.Scene.from_toml(EXAMPLES / "arc_cantilever.toml")
+    assert scene.analysis == {"type": "static", "steps": 4, "report": 8, "title": "45-degree bend"}
+    _same_models(scene.build(), cj.scenes.bend_45(n=8).build(), atol=1e-12)  # arc points by Rodrigues vs cos/sin
+
+
+def test_round_trip_is_exact(tmp_path):
+    scene = cj.Scene.from_toml(EXAMPLES / "space_frame.toml")
+    scene.add_gravity((0.0, 0.0, -9.81))
+    scene.add_mass(5, 12.5, inertia=(1.0, 2.0, 3.0))
+    scene.set_velocity(7, v=(0.1, 0.0, 0.0), w=(0.0, 0.2, 0.0))
+    scene.fix(9, "y rz")
+    scene.add_node([1.0, 2.0, 3.0], q=[np.cos(0.3), np.sin(0.3), 0.0, 0.0])
+    scene.add_beam(29, 30, section=cj.BeamSection.circle(E=1e9, nu=0.25, radius=0.05, density=100.0), up=(0.0, 1.0, 0.0))
+    path = tmp_path / "frame.toml"
+    scene.to_toml(path)
+    again = cj.Scene.from_toml(path)
+    assert again.analysis == scene.analysis
+    _same_models(again.build(), scene.build())
+    assert not list(tmp_path.glob("*.tmp*"))  # written atomically: no temporary file left
+
+
+def test_named_references_polylines_and_blocks():
+    text = """
+[sections.s]
+E = 1.0e7
+G = 5.0e6
+A = 1.0
+Iy = 0.1
+Iz = 0.1
+J = 0.2
+[[nodes]]
+name = "o"
+x = [0.0, 0.0, 0.0]
+[[polylines]]
+name = "p"
+points = ["o", [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]
+section = "s"
+[[beams]]
+connectivity = [["p[-1]", "o"]]
+section = "s"
+up = [0.0, 1.0, 0.0]
+[[supports]]
+nodes = ["o", "p[1]"]
+dofs = "x y z"
+"""
+    scene, analysis = scene_file.read(text)
+    assert analysis == {"type": "static"}
+    model = scene.build()
+    assert model.n_nodes == 3 and model.beams.count == 3
+    np.testing.assert_array_equal(model.beams.nodes.array, [[0, 1], [1, 2], [2, 0]])
+    assert model.dofs.n_free == 18 - 6
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("[[nodes]]\nx = [0.0, 0.0]\n", "position of node 0 must have shape (3,)"),
+        ("[[nodes]]\nx = [0.0, 0.0, 0.0]\nname = 'a'\n[[nodes]]\nx = [1.0, 0.0, 0.0]\nname = 'a'\n", "used twice"),
+        ("[[lines]]\nstart = [0.0, 0.0, 0.0]\nend = [1.0, 0.0, 0.0]\nsection = 'steel'\n", "unknown section 'steel'"),
+        ("[[supports]]\nnode = 'tip'\n", "unknown node reference 'tip'"),
+        ("[[supports]]\nnode = 3\n", "unknown node id 3"),
+        ("[sections.a]\nshape = 'hexagon'\nE = 1.0\n", "unknown shape 'hexagon'"),
+        ("[sections.a]\nshape = 'circle'\nE = 1.0\nnu = 0.3\n", "missing key(s) radius"),
+        ("title = 'x'\nmesh = 3\n", "unknown top-level key(s) mesh"),
+        ("[analysis]\ntype = 'modal'\n", "type must be one of static, arc_length, dynamic"),
+        ("[analysis]\ntype = 'dynamic'\ndt = 0.1\n", "missing key(s) t_end"),
+        ("[analysis]\nsteps = 4\nstep = 3\n", "unknown key(s) step"),
+        ("nodes = 3\n", "nodes must be an array of tables"),
+        ("x = [1, 2\n", "malformed TOML"),
+    ],
+)
+def test_bad_files_raise_value_errors_naming_the_problem(body, message):
+    with pytest.raises(ValueError, match="<text>: .*" + message.replace("(", r"\(").replace(")", r"\)")):
+        scene_file.read("\n" + body)
+
+
+def test_missing_file_and_traced_values():
+    with pytest.raises(FileNotFoundError):
+        cj.Scene.from_toml("no/such/file.toml")
+
+    def write_traced(E):
+        sc = cj.scenes.cantilever_tip_load(n=2, section=cj.BeamSection.rectangle(E=E, nu=0.3, width=1.0, height=1.0))
+        return scene_file.dumps(sc)
+
+    with pytest.raises(ValueError, match="traced value"):
+        jax.jit(write_traced)(1e7)
