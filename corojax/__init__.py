@@ -23,6 +23,7 @@ from .dynamics import (  # noqa: E402
     modes,
     simulate,
 )
+from .compilation import enable_compilation_cache  # noqa: E402
 from .first_order import Diffrax  # noqa: E402
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
 from .model import Model  # noqa: E402
@@ -68,6 +69,7 @@ __all__ = [
     "arc_length",
     "assembly",
     "batch",
+    "enable_compilation_cache",
     "elements",
     "linalg",
     "rotations",
