@@ -1,6 +1,6 @@
 """Speed-accuracy trade of the time integrators on the flexible pendulum (compile time reported apart).
 
-Scene: ``cj.scenes.flexible_pendulum(n)`` released from horizontal, consistent mass, undamped, over ``--t-end``
+Scene: ``cj.scenes.flexible_pendulum(n)`` released from horizontal, ``--mass`` (consistent by default), undamped, over ``--t-end``
 seconds, saved at ``--rows`` equally spaced times. Error: the largest distance of the tip from a reference
 trajectory (Tsit5 at ``--ref-rtol``) over the saved times, relative to the length; energy drift: the largest
 ``|E(t) - E(0)|`` relative to ``m g L / 2``. For every integrator and setting: the first call (trace + compile +
@@ -8,8 +8,11 @@ run), the median of ``--repeats`` further calls (run only, nothing recompiles: `
 tolerances are passed to diffrax as arrays, so one program serves every tolerance of a solver), the solver steps
 (accepted; rejected apart) and the time per step.
 
-    python benchmarks/dynamics_accuracy.py [--n 4] [--t-end 1] [--hht-dt 4e-3 2e-3 1e-3 5e-4]
+    python benchmarks/dynamics_accuracy.py [--n 4] [--t-end 1] [--mass consistent|lumped]
+        [--hht-dt 4e-3 2e-3 1e-3 5e-4] [--midpoint-dt 4e-3 2e-3 1e-3 5e-4]
         [--tsit5-rtol 1e-4 1e-6 1e-8] [--kvaerno5-rtol 1e-4 1e-6] [--out FILE] [--plot FILE]
+
+``cj.Midpoint`` (the momentum-conserving midpoint rule) runs at the ``--midpoint-dt`` steps, like HHT.
 
 Prints machine-tagged JSON (and writes it to ``--out``); ``--plot`` writes a log-log plot of error against run time.
 """
@@ -52,25 +55,26 @@ def _diffrax(solver, rtol: float, atol_factor: float) -> cj.Diffrax:
     return cj.Diffrax(solver, ctrl)
 
 
-def timed(model, t_end, dt, save_every, integrator, repeats):
+def timed(model, t_end, dt, save_every, integrator, repeats, mass=None):
     t0 = time.perf_counter()
-    traj = cj.simulate(model, t_end, dt, integrator=integrator, save_every=save_every, throw=False)
+    traj = cj.simulate(model, t_end, dt, integrator=integrator, save_every=save_every, mass=mass, throw=False)
     traj.x.block_until_ready()
     first = time.perf_counter() - t0
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        again = cj.simulate(model, t_end, dt, integrator=integrator, save_every=save_every, throw=False)
+        again = cj.simulate(model, t_end, dt, integrator=integrator, save_every=save_every, mass=mass, throw=False)
         again.x.block_until_ready()
         times.append(time.perf_counter() - t0)
     run = statistics.median(times) if times else first
     return traj, first, run
 
 
-def row(name, setting, traj, first, run, ref, scale, length, repeats, hht_steps=None):
-    """One table row; for HHT ``iterations`` are Newton iterations and the steps are ``t_end / dt``."""
+def row(name, setting, traj, first, run, ref, scale, length, repeats, fixed_steps=None):
+    """One table row; for the fixed-step integrators (HHT, Midpoint) ``iterations`` are Newton iterations and the
+    steps are ``t_end / dt``."""
     counted = int(traj.iterations.sum())
-    steps = counted if hht_steps is None else hht_steps
+    steps = counted if fixed_steps is None else fixed_steps
     e = np.asarray(traj.energy)
     tip = np.asarray(traj.x[:, -1])
     return {
@@ -79,9 +83,9 @@ def row(name, setting, traj, first, run, ref, scale, length, repeats, hht_steps=
         "success": bool(traj.success),
         "message": traj.message,
         "steps": steps,
-        "rejected_steps": int(traj.cutbacks.sum()) if hht_steps is None else None,
-        "step_cutbacks": int(traj.cutbacks.sum()) if hht_steps is not None else None,
-        "newton_iterations": counted if hht_steps is not None else None,
+        "rejected_steps": int(traj.cutbacks.sum()) if fixed_steps is None else None,
+        "step_cutbacks": int(traj.cutbacks.sum()) if fixed_steps is not None else None,
+        "newton_iterations": counted if fixed_steps is not None else None,
         "first_call_s": round(first, 3),
         "run_s_median": round(run, 4),
         "repeats": repeats,
@@ -100,6 +104,8 @@ def main():
     parser.add_argument("--rows", type=int, default=50, help="saved times (besides t = 0)")
     parser.add_argument("--hht-dt", type=float, nargs="*", default=[4e-3, 2e-3, 1e-3, 5e-4])
     parser.add_argument("--hht-alpha", type=float, nargs="*", default=[0.0, -0.1])
+    parser.add_argument("--midpoint-dt", type=float, nargs="*", default=[4e-3, 2e-3, 1e-3, 5e-4])
+    parser.add_argument("--mass", choices=["consistent", "lumped"], default="consistent")
     parser.add_argument("--tsit5-rtol", type=float, nargs="*", default=[1e-4, 1e-6, 1e-8])
     parser.add_argument("--kvaerno5-rtol", type=float, nargs="*", default=[1e-4, 1e-6])
     parser.add_argument("--atol-factor", type=float, default=1e-3, help="atol = rtol * this")
@@ -111,32 +117,34 @@ def main():
 
     length = 1.0
     model = cj.scenes.flexible_pendulum(n=args.n, length=length).build()
+    mass = cj.ConsistentMass() if args.mass == "consistent" else cj.LumpedMass()
     scale = float(jnp.sum(cj.assembly.node_mass(model)) * jnp.linalg.norm(model.gravity) * length / 2)
     out_dt = args.t_end / args.rows
 
     rows = []
     # the reference compiles the Tsit5 program that every Tsit5 row then reuses: its compile is reported here
     ref_traj, ref_first, ref_run = timed(model, args.t_end, out_dt, 1,
-                                         _diffrax(diffrax.Tsit5(), args.ref_rtol, 1e-2), 1)
+                                         _diffrax(diffrax.Tsit5(), args.ref_rtol, 1e-2), 1, mass)
     ref = np.asarray(ref_traj.x[:, -1])
 
     for rtol in args.tsit5_rtol:
         traj, first, run = timed(model, args.t_end, out_dt, 1, _diffrax(diffrax.Tsit5(), rtol, args.atol_factor),
-                                 args.repeats)
+                                 args.repeats, mass)
         rows.append(row("diffrax Tsit5", {"rtol": rtol, "atol": rtol * args.atol_factor}, traj, first, run, ref,
                         scale, length, args.repeats))
         print(json.dumps(rows[-1]), flush=True)
-    for alpha in args.hht_alpha:
-        integ = cj.HHT(alpha=alpha)
-        for dt in args.hht_dt:
+    fixed_step = [(f"HHT alpha={alpha:g}", cj.HHT(alpha=alpha), args.hht_dt) for alpha in args.hht_alpha]
+    fixed_step.append(("Midpoint", cj.Midpoint(), args.midpoint_dt))
+    for name, integ, dts in fixed_step:
+        for dt in dts:
             save_every = int(round(out_dt / dt))
-            traj, first, run = timed(model, args.t_end, dt, save_every, integ, args.repeats)
-            rows.append(row(f"HHT alpha={alpha:g}", {"dt": dt}, traj, first, run, ref, scale, length, args.repeats,
-                            hht_steps=int(round(args.t_end / dt))))
+            traj, first, run = timed(model, args.t_end, dt, save_every, integ, args.repeats, mass)
+            rows.append(row(name, {"dt": dt}, traj, first, run, ref, scale, length, args.repeats,
+                            fixed_steps=int(round(args.t_end / dt))))
             print(json.dumps(rows[-1]), flush=True)
     for rtol in args.kvaerno5_rtol:
         traj, first, run = timed(model, args.t_end, out_dt, 1, _diffrax(diffrax.Kvaerno5(), rtol, args.atol_factor),
-                                 min(args.repeats, 1))
+                                 min(args.repeats, 1), mass)
         rows.append(row("diffrax Kvaerno5", {"rtol": rtol, "atol": rtol * args.atol_factor}, traj, first, run, ref,
                         scale, length, min(args.repeats, 1)))
         print(json.dumps(rows[-1]), flush=True)
@@ -144,7 +152,7 @@ def main():
     report = {
         "benchmark": "dynamics_accuracy",
         **machine(),
-        "scene": f"flexible_pendulum(n={args.n}), consistent mass, undamped",
+        "scene": f"flexible_pendulum(n={args.n}), {args.mass} mass, undamped",
         "t_end": args.t_end,
         "saved_rows": args.rows,
         "free_dofs": model.dofs.n_free,
@@ -152,7 +160,8 @@ def main():
                       "steps": int(ref_traj.iterations.sum()), "first_call_s": round(ref_first, 3),
                       "run_s": round(ref_run, 3), "tsit5_compile_s_estimate": round(ref_first - ref_run, 3)},
         "notes": "compile_s_estimate = first call - median of later calls; for Tsit5/Kvaerno5 only the first "
-                 "tolerance pays the compile (tolerances are traced), and each HHT alpha its first dt.",
+                 "tolerance pays the compile (tolerances are traced), and each HHT alpha (and Midpoint) its first dt; "
+                 "for HHT and Midpoint, steps = t_end / dt and newton_iterations count the Newton iterations.",
         "rows": rows,
     }
     text = json.dumps(report, indent=2)

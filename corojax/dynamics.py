@@ -43,7 +43,6 @@ as ``log(q_n^* q_{n+1})`` (no sequence of exponentials, unlike Chrono) and the e
 stiffness part from the tangent strategy, the inertia and damping parts by ``jax.jacfwd`` through the Newmark
 relations. The predictor assumes constant acceleration. On Newton failure the step is halved (at most
 ``max_cutbacks`` times), then grows back by doubling after each success; output times stay on the ``dt`` grid.
-<<<<<<< HEAD
 The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node frames of step ``n + 1``.
 
 **Open problem (measured, not yet explained).** With :class:`LumpedMass` the HHT error decreases as ``h^2``
@@ -87,6 +86,7 @@ __all__ = [
     "RayleighDamping",
     "AbstractIntegrator",
     "HHT",
+    "Midpoint",
     "TimeTable",
     "PrescribedMotion",
     "Trajectory",
@@ -692,39 +692,6 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         v, w, a, al = rates
         return _NodeData(x, q, v, w, a, al), g1, it, status
 
-    def advance(carry, _):
-        """Advance by ``dt`` with sub-steps (halving on failure, doubling back after success)."""
-        state, g_n, book, t, h, alive, k = carry
-        t_target = (k + 1).astype(dtype) * dt
-
-        def cond(c):
-            _, _, _, t, _, ok, *_ = c
-            return ok & (t < t_target - 1e-9 * dt)
-
-        def body(c):
-            state, g_n, book, t, h, ok, iters, ncut, _ = c
-            h_try = jnp.minimum(h, t_target - t)
-            h_try = jnp.where(t_target - t - h_try <= 1e-6 * dt, t_target - t, h_try)
-            new, g1, it, status = newton(state, g_n, h_try, t + h_try)
-            good = status == RESULTS.successful
-            book_new = _bookkeeping(book, state, new, h_try, t, t + h_try)
-            keep = lambda a, b: jax.tree.map(lambda u, w_: jnp.where(good, u, w_), a, b)  # noqa: E731
-            state = keep(new, state)
-            g_n = jnp.where(good, g1, g_n)
-            book = keep(book_new, book)
-            t = jnp.where(good, t + h_try, t)
-            h = jnp.where(good, jnp.minimum(2.0 * h, dt), 0.5 * h)
-            ncut = ncut + jnp.where(good, 0, 1)
-            ok = good | (ncut <= hht.max_cutbacks)
-            return state, g_n, book, t, h, ok, iters + it, ncut, status
-
-        init = (state, g_n, book, t, h, alive, jnp.asarray(0), jnp.asarray(0), RESULTS.successful)
-        state, g_n, book, t, h, ok, iters, ncut, status = jax.lax.while_loop(cond, body, init)
-        reached = ok & (t >= t_target - 1e-9 * dt)
-        status = RESULTS.where(reached, RESULTS.successful, RESULTS.where(status == RESULTS.newton_failed, RESULTS.step_failed, status))
-        t = jnp.where(reached, t_target, t)
-        return (state, g_n, book, t, h, reached, k + 1), (state, book, t, reached, iters, ncut, status)
-
     def applied_work(state, s_factor, du6):
         """Work of the applied loads (gravity excluded: it has a potential) at ``state`` over ``du6`` (n, 6)."""
         fe = assembly.external_force(model, state.q, s_factor, jnp.zeros_like(s_factor)).reshape(model.n_nodes, 6)
@@ -745,6 +712,66 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             w_damp = 0.5 * h * (p0 + p1)
         return (book[0] + w_ext, book[1] + w_damp)
 
+    t0 = jnp.zeros((), dtype)
+    x0, q0 = place(model.x0, model.q0, t0)
+    v0, w0 = model.v0 * mask[:, :3], model.w0 * mask[:, 3:]
+    p0 = prescribed(t0)
+    if p0 is not None:
+        v0, w0 = jnp.where(selected, p0[2], v0), jnp.where(selected, p0[3], w0)
+    a0, al0 = initial_acceleration(
+        model, physics, load, x0, q0, v0, w0, t0, linear_solver, solver_state,
+        given=None if p0 is None else (p0[4], p0[5]),
+    )
+    start = _NodeData(x0, q0, v0, w0, a0, al0)
+    g0, _ = g_of(x0, q0, v0, w0, t0)
+    outs = _march(newton, _bookkeeping, start, g0, dt, n_save, save_every, hht.max_cutbacks)
+    return _trajectory(model, physics, start, outs)
+
+
+def _march(newton, bookkeeping, start: _NodeData, aux0, dt, n_save: int, save_every, max_cutbacks: int):
+    """Steps of ``dt`` with cut-backs, ``save_every`` per saved row (``fori_loop``), ``n_save`` rows (``scan``).
+
+    ``newton(state, aux, h, t1) -> (state, aux, iterations, status)`` takes one step of ``h`` to ``t1`` (``aux``: what
+    the integrator carries besides the state, e.g. HHT's forces of step n); ``bookkeeping(book, s0, s1, h, t0, t1)``
+    accumulates ``(W_ext, W_damp)`` over an accepted step. On failure the step is halved (at most ``max_cutbacks``
+    times per step), then grows back by doubling after each success; output times stay on the ``dt`` grid.
+    Returns the stacked rows ``(states, books, t, reached, iterations, cutbacks, statuses)``.
+    """
+    dtype = start.x.dtype
+
+    def advance(carry, _):
+        """Advance by ``dt`` with sub-steps (halving on failure, doubling back after success)."""
+        state, g_n, book, t, h, alive, k = carry
+        t_target = (k + 1).astype(dtype) * dt
+
+        def cond(c):
+            _, _, _, t, _, ok, *_ = c
+            return ok & (t < t_target - 1e-9 * dt)
+
+        def body(c):
+            state, g_n, book, t, h, ok, iters, ncut, _ = c
+            h_try = jnp.minimum(h, t_target - t)
+            h_try = jnp.where(t_target - t - h_try <= 1e-6 * dt, t_target - t, h_try)
+            new, g1, it, status = newton(state, g_n, h_try, t + h_try)
+            good = status == RESULTS.successful
+            book_new = bookkeeping(book, state, new, h_try, t, t + h_try)
+            keep = lambda a, b: jax.tree.map(lambda u, w_: jnp.where(good, u, w_), a, b)  # noqa: E731
+            state = keep(new, state)
+            g_n = keep(g1, g_n)
+            book = keep(book_new, book)
+            t = jnp.where(good, t + h_try, t)
+            h = jnp.where(good, jnp.minimum(2.0 * h, dt), 0.5 * h)
+            ncut = ncut + jnp.where(good, 0, 1)
+            ok = good | (ncut <= max_cutbacks)
+            return state, g_n, book, t, h, ok, iters + it, ncut, status
+
+        init = (state, g_n, book, t, h, alive, jnp.asarray(0), jnp.asarray(0), RESULTS.successful)
+        state, g_n, book, t, h, ok, iters, ncut, status = jax.lax.while_loop(cond, body, init)
+        reached = ok & (t >= t_target - 1e-9 * dt)
+        status = RESULTS.where(reached, RESULTS.successful, RESULTS.where(status == RESULTS.newton_failed, RESULTS.step_failed, status))
+        t = jnp.where(reached, t_target, t)
+        return (state, g_n, book, t, h, reached, k + 1), (state, book, t, reached, iters, ncut, status)
+
     def save_block(carry, _):
         def one(_, c):
             carry, all_ok, iters, ncut, status = c
@@ -759,28 +786,24 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         return carry, (state, book, t, all_ok, iters, ncut, status)
 
     t0 = jnp.zeros((), dtype)
-    x0, q0 = place(model.x0, model.q0, t0)
-    v0, w0 = model.v0 * mask[:, :3], model.w0 * mask[:, 3:]
-    p0 = prescribed(t0)
-    if p0 is not None:
-        v0, w0 = jnp.where(selected, p0[2], v0), jnp.where(selected, p0[3], w0)
-    a0, al0 = initial_acceleration(
-        model, physics, load, x0, q0, v0, w0, t0, linear_solver, solver_state,
-        given=None if p0 is None else (p0[4], p0[5]),
-    )
-    start = _NodeData(x0, q0, v0, w0, a0, al0)
-    g0, _ = g_of(x0, q0, v0, w0, t0)
     book0 = (jnp.zeros((), dtype), jnp.zeros((), dtype))
-    carry0 = (start, g0, book0, t0, dt, jnp.asarray(True), jnp.asarray(0))
+    carry0 = (start, aux0, book0, t0, dt, jnp.asarray(True), jnp.asarray(0))
     _, outs = jax.lax.scan(save_block, carry0, None, length=n_save)
+    return outs
+
+
+def _trajectory(model: Model, physics: _Physics, start: _NodeData, outs) -> Trajectory:
+    """The :class:`Trajectory` of the initial state and the rows of :func:`_march`."""
     states, books, ts, reached, iters, ncut, statuses = outs
+    dtype = start.x.dtype
+    book0 = (jnp.zeros((), dtype), jnp.zeros((), dtype))
 
     def prepend(first, rest):
         return jnp.concatenate([first[None], rest])
 
     states = jax.tree.map(prepend, start, states)
     books = jax.tree.map(prepend, book0, books)
-    ts = prepend(t0, ts)
+    ts = prepend(jnp.zeros((), dtype), ts)
     first_fail = jnp.argmin(reached)
     status = RESULTS.where(jnp.all(reached), RESULTS.successful, jax.tree.map(lambda s: s[first_fail], statuses))
     parts = jax.vmap(lambda s, b: _energies(model, physics, s.x, s.q, s.v, s.w, b))(states, books)
@@ -799,6 +822,230 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         cutbacks=prepend(jnp.asarray(0, ncut.dtype), ncut),
         status=status,
     )
+
+
+class Midpoint(AbstractIntegrator):
+    """Implicit midpoint rule on the rotation manifold in momentum form, a variational integrator that conserves
+    linear and angular momentum exactly (to the Newton tolerance) for any mass model.
+
+    Discrete Lagrangian of a step ``h`` from ``(x_n, q_n)`` to ``(x_{n+1}, q_{n+1})``, evaluated at ONE
+    configuration, the midpoint::
+
+        x_m = (x_n + x_{n+1}) / 2,   q_m = q_n exp(Theta / 2),   Theta = log(q_n^* q_{n+1}),
+        v_m = (x_{n+1} - x_n) / h,   w_m = Theta / h    (node axes; Theta is the same in the frames n, m, n+1)
+        L_d = h T(x_m, q_m, v_m, w_m),   forcing  h f(t_m, x_m, q_m) . du_m,   f = f_ext - f_int
+
+    Newton solves the discrete Euler-Lagrange equations ``p_n + D_n L_d + h J_n^T f = 0`` for ``(x_{n+1}, q_{n+1})``
+    (``D_n``: derivative with respect to the increments ``(dx, dphi)`` of the state of step n, ``J_n``: the
+    derivative of the midpoint increments ``du_m`` with respect to them), then ``p_{n+1} = D_{n+1} L_d + h J_{n+1}^T f``
+    and the rates from the mass matrix, ``M(x_{n+1}, q_{n+1}) (v, w)_{n+1} = p_{n+1}``, so that the momenta of the
+    saved states are the discrete momenta. ``L_d`` and the midpoint map are invariant under rigid motions and CR
+    internal forces are objective (``sum f = 0``, ``sum x x f + R m = 0`` at any one configuration), so the
+    discrete Noether theorem gives exact conservation of linear and angular momentum of a free body (HHT, with
+    end-point forces, conserves angular momentum only to O(h^2)). With :class:`LumpedMass` this is the midpoint
+    rule ``m (v_{n+1} - v_n) = h f_m``, ``x_{n+1} - x_n = h (v_n + v_{n+1}) / 2`` for translations.
+
+    Second order, symmetric, no numerical damping; the energy is not conserved exactly (it oscillates by O(h^2)
+    and does not drift on the tests' problems; an energy-momentum method would need a discrete gradient of the
+    strain energy). The Newton tangent is exact (``jax.jacfwd`` per element and node). Supports loads scaled in
+    time (evaluated at ``t_m``) and fixed dofs; not Rayleigh damping or prescribed motion (use :class:`HHT`).
+
+    **Arguments:**
+    - ``tol``, ``increment_tol``: Newton converges when ``|r| <= tol * scale`` (``scale`` the largest momentum or
+      impulse norm of the step) or the increment is at round-off, AND the scaled increment is ``<= increment_tol``.
+      Momenta are conserved to about ``tol`` per step.
+    - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: step halvings allowed per step.
+    """
+
+    tol: float = 1e-12
+    increment_tol: float = 1e-10
+    max_iterations: int = 12
+    max_cutbacks: int = 8
+
+    def _run(self, model, physics, load, dt, n_save, save_every, linear_solver):
+        return _midpoint_run(self, model, physics, load, dt, n_save, save_every, linear_solver)
+
+
+def _relative_rotation(q0, q1):
+    """``log(q0^* q1)`` per node, ``(k, 3)``."""
+    return jax.vmap(lambda a, b: rot.quat_log(rot.quat_mul(rot.quat_conj(a), b)))(q0, q1)
+
+
+def _midpoint_state(x0, q0, x1, q1, h):
+    """Midpoint configuration and rates of a step, ``(x_m, q_m, v_m, w_m)`` for ``k`` nodes."""
+    theta = _relative_rotation(q0, q1)
+    q_m = jax.vmap(lambda a, t: rot.quat_mul(a, rot.quat_exp(0.5 * t)))(q0, theta)
+    return 0.5 * (x0 + x1), q_m, (x1 - x0) / h, theta / h
+
+
+def _midpoint_rows(kinetic, force, x0, q0, x1, q1, h):
+    """Discrete Euler-Lagrange rows of ``k`` nodes: ``(D_n, D_{n+1})`` of ``h kinetic(mid)`` plus the virtual work
+    ``h force(x_m, q_m) . du_m`` (``force`` (k, 6): world forces, node-axis moments at ``q_m``), each ``(k, 6)``,
+    and the impulse ``h force`` (for the convergence scale)."""
+    zero = jnp.zeros((x0.shape[0], 6), x0.dtype)
+
+    def mid(e0, e1):
+        return _midpoint_state(*_apply(x0, q0, e0), *_apply(x1, q1, e1), h)
+
+    x_m, q_m, _, _ = mid(zero, zero)
+
+    def increments_and_action(e0, e1):
+        xe, qe, ve, we = mid(e0, e1)
+        return jnp.concatenate([xe - x_m, _relative_rotation(q_m, qe)], axis=1), h * kinetic(xe, qe, ve, we)
+
+    impulse = h * force(x_m, q_m)
+    vjp = jax.vjp(increments_and_action, zero, zero)[1]
+    rows_n, rows_n1 = vjp((impulse, jnp.ones((), x0.dtype)))
+    return rows_n, rows_n1, impulse
+
+
+def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_save: int, save_every, linear_solver):
+    dtype = model.dtype
+    mask = _free_mask(model)
+    free = model.dofs.free.array
+    d = model.dofs
+    nnz = d.pattern_rows.array.shape[0]
+    solver_state = linear_solver.init(d.pattern())
+    newton_solver = linear_solver.for_newton()
+    dt = jnp.asarray(dt, dtype)
+    m_node, J_node = physics.mass.node_inertia(model)
+    weight = assembly.weight(model)
+    elements = model.beams is not None
+    if elements:
+        conn = model.beams.nodes.array
+        ref, sec = model.beams.reference, model.beams.section
+
+    def node_rows(x0, q0, x1, q1, m, J, F, Mw, s, h):
+        """One node: its rigid-body inertia and the applied loads (world force ``F``, world moment ``Mw`` at load
+        factor ``s``, weight included in ``F``)."""
+        kinetic = lambda xm, qm, vm, wm: _node_kinetic(m, J, vm[0], wm[0])  # noqa: E731
+        force = lambda xm, qm: jnp.concatenate([F, rot.quat_rotate(rot.quat_conj(qm[0]), s * Mw)])[None]  # noqa: E731
+        return tuple(r[0] for r in _midpoint_rows(kinetic, force, x0[None], q0[None], x1[None], q1[None], h))
+
+    def element_rows(x0, q0, x1, q1, r, sc, h):
+        """One beam: internal forces and, for mass models with an element term, its kinetic energy."""
+        if physics.mass.has_element_term:
+            M = physics.mass.element_mass(r, sc)
+
+            def kinetic(xm, qm, vm, wm):
+                u = _to_local(physics.mass.element_blocks(xm, qm, r), jnp.concatenate([vm, wm], axis=1))
+                return 0.5 * u @ M @ u
+        else:
+            kinetic = lambda *_: jnp.zeros((), dtype)  # noqa: E731
+        force = lambda xm, qm: -beam_element.internal_force(xm, qm, r, sc).reshape(2, 6)  # noqa: E731
+        return _midpoint_rows(kinetic, force, x0, q0, x1, q1, h)
+
+    def node_args(start, x, q, t_m):
+        s = load(t_m)
+        return (start.x, start.q, x, q, m_node, J_node, s * model.force + weight, model.moment, s)
+
+    def all_rows(start, x, q, h, t_m):
+        """Assembled ``(n, 6)`` rows for step n, step n+1 and the forcing norm."""
+        args = node_args(start, x, q, t_m)
+        r0, r1, wf = jax.vmap(node_rows, in_axes=(0,) * 8 + (None, None))(*args, h)
+        scale = jnp.linalg.norm(wf)
+        if elements:
+            e0, e1, ef = jax.vmap(element_rows, in_axes=(0,) * 6 + (None,))(
+                start.x[conn], start.q[conn], x[conn], q[conn], ref, sec, h
+            )
+            r0, r1 = r0 + _scatter_elements(model, e0), r1 + _scatter_elements(model, e1)
+            scale = jnp.maximum(scale, jnp.linalg.norm(ef))
+        return r0, r1, scale
+
+    def tangent(start, x, q, h, t_m):
+        """Exact ``d rows_n / d(x_{n+1}, q_{n+1})`` on the pattern (jacfwd per node and per element)."""
+        args = node_args(start, x, q, t_m)
+
+        def node_jac(x0, q0, x1, q1, *rest):
+            def f(du):
+                xx, qq = _apply(x1[None], q1[None], du[None])
+                return node_rows(x0, q0, xx[0], qq[0], *rest, h)[0]
+
+            return jax.jacfwd(f)(jnp.zeros((6,), dtype))
+
+        Kn = jax.vmap(node_jac, in_axes=(0,) * 8 + (None,))(*args)
+        values = jnp.zeros((nnz,), dtype).at[d.node_slots.array].add(Kn.reshape(-1)[d.node_entries.array])
+        if elements:
+
+            def elem_jac(x0, q0, x1, q1, r, sc):
+                f = lambda du: element_rows(x0, q0, *_apply(x1, q1, du.reshape(2, 6)), r, sc, h)[0].reshape(-1)  # noqa: E731
+                return jax.jacfwd(f)(jnp.zeros((12,), dtype))
+
+            Ke = jax.vmap(elem_jac)(start.x[conn], start.q[conn], x[conn], q[conn], ref, sec)
+            values = values + jax.ops.segment_sum(
+                Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
+            )
+        return values
+
+    def rates_from_momenta(x, q, p):
+        """``(v, w)`` from ``M(x, q) (v, w) = p`` on the free dofs (zero at fixed dofs)."""
+        values = mass_matrix_values(model, physics.mass, x, q)
+        vel = assembly.expand_free(model, linear_solver.solve(solver_state, values, p.reshape(-1)[free]))
+        return vel[:, :3], vel[:, 3:]
+
+    def newton(start: _NodeData, p_n, h, t1):
+        t_m = t1 - 0.5 * h
+        du0 = jnp.concatenate([h * start.v, h * start.w], axis=1)  # constant-velocity predictor
+        x, q = _apply(start.x, start.q, du0 * mask)
+
+        def cond(c):
+            *_, it, done, status = c
+            return (~done) & (status == RESULTS.successful) & (it <= mp.max_iterations)
+
+        def body(c):
+            x, q, dn, _, it, _, _ = c
+            r0, r1, scale = all_rows(start, x, q, h, t_m)
+            r = (r0 + p_n).reshape(-1)[free]
+            rnorm = jnp.linalg.norm(r)
+            scale = jnp.maximum(scale, jnp.maximum(jnp.linalg.norm(p_n), jnp.linalg.norm(r1)))
+            bad = ~jnp.isfinite(rnorm)
+            done = (it > 0) & _converged(rnorm, dn, scale, mp.tol, mp.increment_tol) & ~bad
+
+            def correct(_):
+                du = newton_solver.solve(solver_state, tangent(start, x, q, h, t_m), -r)
+                singular = ~jnp.all(jnp.isfinite(du))
+                du = jnp.where(singular, jnp.zeros_like(du), du)
+                xn, qn = assembly.apply_increment(model, x, q, du)
+                return xn, qn, _increment_norm(model, du), singular
+
+            def keep(_):
+                return x, q, dn, jnp.asarray(False)
+
+            xn, qn, dn, singular = jax.lax.cond(done | bad, keep, correct, None)
+            status = RESULTS.where(bad, RESULTS.nonfinite_residual, RESULTS.successful)
+            status = RESULTS.where(singular, RESULTS.singular_tangent, status)
+            it = it + jnp.where(done | bad, 0, 1)
+            return xn, qn, dn, r1, it, done, status
+
+        init = (x, q, jnp.asarray(jnp.inf, dtype), jnp.zeros_like(p_n), jnp.asarray(0), jnp.asarray(False),
+                RESULTS.successful)
+        x, q, _, p1, it, done, status = jax.lax.while_loop(cond, body, init)
+        status = RESULTS.where(done | (status != RESULTS.successful), status, RESULTS.newton_failed)
+        p1 = p1 * mask
+        v, w = rates_from_momenta(x, q, p1)
+        return _NodeData(x, q, v, w, jnp.zeros_like(v), jnp.zeros_like(w)), p1, it, status
+
+    def bookkeeping(book, s0, s1, h, t0, t1):
+        """Work of the applied loads (weight excluded) at the midpoint over the step's increments."""
+        x_m, q_m, v_m, w_m = _midpoint_state(s0.x, s0.q, s1.x, s1.q, h)
+        fe = assembly.external_force(model, q_m, load(0.5 * (t0 + t1)), jnp.zeros((), dtype))
+        return (book[0] + h * jnp.sum(fe.reshape(model.n_nodes, 6) * jnp.concatenate([v_m, w_m], axis=1)), book[1])
+
+    x0, q0 = model.x0, model.q0
+    v0, w0 = model.v0 * mask[:, :3], model.w0 * mask[:, 3:]
+    # accelerations are not part of the scheme: computed for the saved rows at the end
+    start = _NodeData(x0, q0, v0, w0, jnp.zeros_like(v0), jnp.zeros_like(w0))
+    p0 = physics.momenta(model, x0, q0, v0, w0) * mask
+    states, books, ts, reached, iters, ncut, statuses = _march(
+        newton, bookkeeping, start, p0, dt, n_save, save_every, mp.max_cutbacks
+    )
+
+    def accelerations(row):
+        return initial_acceleration(model, physics, load, *row, linear_solver, solver_state)
+
+    traj = _trajectory(model, physics, start, (states, books, ts, reached, iters, ncut, statuses))
+    a, al = jax.lax.map(accelerations, (traj.x, traj.q, traj.v, traj.w, traj.t))
+    return eqx.tree_at(lambda tr: (tr.a, tr.alpha), traj, (a, al))
 
 
 def _energies(model: Model, physics: _Physics, x, q, v, w, book) -> dict:
@@ -859,7 +1106,8 @@ def simulate(
 
     **Arguments:**
     - ``t_end``, ``dt``: end time and output step (s); ``t_end / dt`` must be a whole number of steps.
-    - ``integrator``: :class:`HHT` (default ``HHT(alpha=-0.1)``) or :class:`Diffrax`.
+    - ``integrator``: :class:`HHT` (default ``HHT(alpha=-0.1)``), :class:`Midpoint` (momentum-conserving) or
+      :class:`Diffrax`.
     - ``mass``: :class:`ConsistentMass` (default) or :class:`LumpedMass`.
     - ``damping``: :class:`RayleighDamping` or ``None`` (default, undamped).
     - ``load``: load factor of the applied loads as a function of time (a JAX-traceable callable or a
@@ -885,7 +1133,9 @@ def simulate(
         raise ValueError(f"save_every must be a positive divisor of the {n_steps} steps, got {save_every!r}")
     integrator = HHT() if integrator is None else integrator
     if not isinstance(integrator, AbstractIntegrator):
-        raise ValueError(f"integrator must be cj.HHT(...) or cj.Diffrax(...), got {integrator!r}")
+        raise ValueError(f"integrator must be cj.HHT(...), cj.Midpoint() or cj.Diffrax(...), got {integrator!r}")
+    if isinstance(integrator, Midpoint) and damping is not None:
+        raise ValueError("damping is not supported by the Midpoint integrator (use cj.HHT)")
     mass = ConsistentMass() if mass is None else mass
     if not isinstance(mass, AbstractMass):
         raise ValueError(f"mass must be cj.ConsistentMass() or cj.LumpedMass(), got {mass!r}")
