@@ -45,17 +45,30 @@ relations. The predictor assumes constant acceleration. On Newton failure the st
 ``max_cutbacks`` times), then grows back by doubling after each success; output times stay on the ``dt`` grid.
 The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node frames of step ``n + 1``.
 
-**Open problem (measured, not yet explained).** With :class:`LumpedMass` the HHT error decreases as ``h^2``
-(tested). With :class:`ConsistentMass` it does on a rigidly spinning element, but on a soft flexible pendulum
-(``flexible_pendulum(n=4, E=5e5)``, tip at 0.4 s) the differences between runs with halved steps from 5 ms are
-2.6e-4, 9.7e-4, 2.3e-4 m: no clean order, and against :class:`corojax.Diffrax` with Tsit5 (the same inertia
-forces, converged to 1e-10) the HHT tip error stays at 2.2e-4 of the length for dt = 1 ms and 0.5 ms
-(``benchmarks/dynamics_accuracy.py``). The consistent inertia force equals the Lagrange equations of its kinetic
-energy to 4e-16 and satisfies the power balance. Probable cause (not verified): high-frequency axial and torsion
-modes excited by the release, undamped at alpha = 0, whose phase error ``(omega h)^2 omega t / 12`` is already
-O(1) at these steps, so the error stays at their amplitude until ``h`` is small enough (HHT agrees with Tsit5 to
-9.3e-5 L at dt = 0.25 ms and 6.4e-5 L at 0.2 ms); a bug in HHT's equations for a configuration-dependent mass
-is not excluded.
+**Midpoint** (:class:`Midpoint`): a variational midpoint rule on the rotation manifold that evaluates the
+kinetic energy and all forces at one configuration per step, the midpoint, so that it conserves linear and
+angular momentum exactly (to the Newton tolerance) with either mass model; HHT with ``alpha = 0`` (the trapezoidal
+rule, forces at both ends of the step) conserves linear momentum but angular momentum only to O(h^2). Measured on
+a free tumbling beam (4 elements, 1 s, ``tests/test_dynamics_midpoint.py``): angular momentum drift 9e-15
+(lumped) and 2e-14 (consistent) at dt = 5 ms, against 1.6e-4 for HHT alpha = 0; order 2.006 on the soft pendulum.
+
+**Consistent mass and gravity: the HHT error floor explained (measured).** With :class:`ConsistentMass`, HHT
+alpha = 0 on ``flexible_pendulum(n=4)`` (1 s, max tip error over 50 rows against Tsit5 at rtol 1e-11 with the
+same mass model) stays at 2.2e-4 L for dt = 1 ms and 0.5 ms, then falls: 9.3e-5 L at 0.25 ms. It is not a bug in
+HHT: on ``flexible_pendulum(n=4, E=5e5)`` at t = 0.2 s the consistent-mass HHT error against its own 16x finer
+run falls with order 1.85 (1.6e-4, 5.3e-5, 1.4e-5, 3.5e-6 m for dt 2 ms to 0.25 ms, ratios tending to 4) and
+its finest run (dt = 15.6 us) agrees with Tsit5 to 1.4e-8 m; on the default pendulum the errors at fixed times are
+not monotone in dt (at t = 0.2 s: 7e-6, 1.4e-4, 8e-5 for dt 2, 1, 0.5 ms). So the floor is pre-asymptotic
+high-frequency content. Its probable source (the defect is measured, its share of the floor is not): the weight
+is lumped at the nodes
+(:func:`corojax.assembly.weight`, no nodal moments) while the consistent mass couples translations and rotations,
+so the weight is not ``M g``: a free beam of 4 elements released under gravity starts with ``a_z`` = -73 m/s^2 at
+its ends and -15 m/s^2 at its middle and angular accelerations up to 2.2e3 rad/s^2, instead of a uniform
+-9.81 (:class:`LumpedMass`: exactly -9.81). The release excites the highest modes of the mesh, which HHT alpha = 0
+does not damp and resolves only for ``omega h`` small (Tsit5 resolves them by its step control). A consistent
+gravity load (``M(x, q)`` times the rigid
+translation ``g``, with a matching potential for the energy bookkeeping) would remove the spurious excitation;
+it is not implemented.
 """
 
 from __future__ import annotations
@@ -845,9 +858,9 @@ class Midpoint(AbstractIntegrator):
     end-point forces, conserves angular momentum only to O(h^2)). With :class:`LumpedMass` this is the midpoint
     rule ``m (v_{n+1} - v_n) = h f_m``, ``x_{n+1} - x_n = h (v_n + v_{n+1}) / 2`` for translations.
 
-    Second order, symmetric, no numerical damping; the energy is not conserved exactly (it oscillates by O(h^2)
-    and does not drift on the tests' problems; an energy-momentum method would need a discrete gradient of the
-    strain energy). The Newton tangent is exact (``jax.jacfwd`` per element and node). Supports loads scaled in
+    Second order, symmetric, no numerical damping; the energy is not conserved exactly: its error is O(h^2)
+    (range 2.0e-4 E0 at dt = 5 ms and 4.7e-5 E0 at 2.5 ms over 1 s of a tumbling beam; long runs not studied). An
+    energy-momentum method would need a discrete gradient of the strain energy. The Newton tangent is exact (``jax.jacfwd`` per element and node). Supports loads scaled in
     time (evaluated at ``t_m``) and fixed dofs; not Rayleigh damping or prescribed motion (use :class:`HHT`).
 
     **Arguments:**
