@@ -49,26 +49,24 @@ The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node 
 kinetic energy and all forces at one configuration per step, the midpoint, so that it conserves linear and
 angular momentum exactly (to the Newton tolerance) with either mass model; HHT with ``alpha = 0`` (the trapezoidal
 rule, forces at both ends of the step) conserves linear momentum but angular momentum only to O(h^2). Measured on
-a free tumbling beam (4 elements, 1 s, ``tests/test_dynamics_midpoint.py``): angular momentum drift 9e-15
+a free tumbling beam (4 elements, 1 s, ``tests/test_dynamics_midpoint.py``): angular momentum drift 2e-14
 (lumped) and 2e-14 (consistent) at dt = 5 ms, against 1.6e-4 for HHT alpha = 0; order 2.006 on the soft pendulum.
 
 **Consistent mass and gravity: the HHT error floor explained (measured).** With :class:`ConsistentMass`, HHT
-alpha = 0 on ``flexible_pendulum(n=4)`` (1 s, max tip error over 50 rows against Tsit5 at rtol 1e-11 with the
-same mass model) stays at 2.2e-4 L for dt = 1 ms and 0.5 ms, then falls: 9.3e-5 L at 0.25 ms. It is not a bug in
-HHT: on ``flexible_pendulum(n=4, E=5e5)`` at t = 0.2 s the consistent-mass HHT error against its own 16x finer
-run falls with order 1.85 (1.6e-4, 5.3e-5, 1.4e-5, 3.5e-6 m for dt 2 ms to 0.25 ms, ratios tending to 4) and
-its finest run (dt = 15.6 us) agrees with Tsit5 to 1.4e-8 m; on the default pendulum the errors at fixed times are
-not monotone in dt (at t = 0.2 s: 7e-6, 1.4e-4, 8e-5 for dt 2, 1, 0.5 ms). So the floor is pre-asymptotic
-high-frequency content. Its probable source (the defect is measured, its share of the floor is not): the weight
-is lumped at the nodes
-(:func:`corojax.assembly.weight`, no nodal moments) while the consistent mass couples translations and rotations,
-so the weight is not ``M g``: a free beam of 4 elements released under gravity starts with ``a_z`` = -73 m/s^2 at
-its ends and -15 m/s^2 at its middle and angular accelerations up to 2.2e3 rad/s^2, instead of a uniform
--9.81 (:class:`LumpedMass`: exactly -9.81). The release excites the highest modes of the mesh, which HHT alpha = 0
-does not damp and resolves only for ``omega h`` small (Tsit5 resolves them by its step control). A consistent
-gravity load (``M(x, q)`` times the rigid
-translation ``g``, with a matching potential for the energy bookkeeping) would remove the spurious excitation;
-it is not implemented.
+alpha = 0 on ``flexible_pendulum(n=4)`` (1 s, max tip error over 50 rows against Tsit5 at rtol 1e-11 with the same mass
+model) stays at 2.2e-4 L for dt = 1 ms and 0.5 ms, then falls: 9.3e-5 L at 0.25 ms. It is not a bug in HHT: on
+``flexible_pendulum(n=4, E=5e5)`` at t = 0.2 s the consistent-mass HHT error against its own 16x finer run falls
+with order 1.85 (1.6e-4, 5.3e-5, 1.4e-5, 3.5e-6 m for dt 2 ms to 0.25 ms, ratios tending to 4) and its finest run
+(dt = 15.6 us) agrees with Tsit5 to 1.4e-8 m; on the default pendulum the errors at fixed times are not monotone
+in dt (at t = 0.2 s: 7e-6, 1.4e-4, 8e-5 for dt 2, 1, 0.5 ms). So the floor is pre-asymptotic high-frequency
+content. Its probable source (the defect is measured, its share of the floor is not): the weight is lumped at the
+nodes (:func:`corojax.assembly.weight`, no nodal moments) while the consistent mass couples translations and
+rotations, so the weight is not ``M g``: a free beam of 4 elements released under gravity starts with ``a_z`` =
+-73 m/s^2 at its ends and -15 m/s^2 at its middle and angular accelerations up to 2.2e3 rad/s^2, instead of a
+uniform -9.81 (:class:`LumpedMass`: exactly -9.81). The release excites the highest modes of the mesh, which HHT
+alpha = 0 does not damp and resolves only for ``omega h`` small (Tsit5 resolves them by its step control). A
+consistent gravity load (``M(x, q)`` times the rigid translation ``g``, with a matching potential for the energy
+bookkeeping) would remove the spurious excitation; it is not implemented.
 """
 
 from __future__ import annotations
@@ -482,7 +480,7 @@ def _newmark(start: _NodeData, x, q, h, beta, gamma, mask, override=None):
     """Velocities and accelerations at ``(x, q)`` from the Newmark relations (translations world, rotations node
     axes); fixed dofs are held at zero rate, prescribed nodes take ``override = (selected (k, 1), v, w, a, alpha)``."""
     dx = x - start.x
-    theta = jax.vmap(lambda q0, q1: rot.quat_log(rot.quat_mul(rot.quat_conj(q0), q1)))(start.q, q)
+    theta = _relative_rotation(start.q, q)
     c = 1.0 / (beta * h * h)
     a = (dx - h * start.v - h * h * (0.5 - beta) * start.a) * c * mask[:, :3]
     al = (theta - h * start.w - h * h * (0.5 - beta) * start.alpha) * c * mask[:, 3:]
@@ -713,7 +711,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
     def _bookkeeping(book, s0, s1, h, t0, t1):
         """Accumulate the work of the applied loads and of damping over a step (trapezoidal rule)."""
         dx = s1.x - s0.x
-        theta = jax.vmap(lambda a, b: rot.quat_log(rot.quat_mul(rot.quat_conj(a), b)))(s0.q, s1.q)
+        theta = _relative_rotation(s0.q, s1.q)
         du = jnp.concatenate([dx, theta], axis=1)
         w_ext = 0.5 * (applied_work(s0, load(t0), du) + applied_work(s1, load(t1), du))
         w_damp = jnp.zeros((), dtype)
