@@ -52,21 +52,22 @@ rule, forces at both ends of the step) conserves linear momentum but angular mom
 a free tumbling beam (4 elements, 1 s, ``tests/test_dynamics_midpoint.py``): angular momentum drift 2e-14
 (lumped) and 2e-14 (consistent) at dt = 5 ms, against 1.6e-4 for HHT alpha = 0; order 2.006 on the soft pendulum.
 
-**Consistent mass and gravity: the HHT error floor explained (measured).** With :class:`ConsistentMass`, HHT
-alpha = 0 on ``flexible_pendulum(n=4)`` (1 s, max tip error over 50 rows against Tsit5 at rtol 1e-11 with the same mass
-model) stays at 2.2e-4 L for dt = 1 ms and 0.5 ms, then falls: 9.3e-5 L at 0.25 ms. It is not a bug in HHT: on
-``flexible_pendulum(n=4, E=5e5)`` at t = 0.2 s the consistent-mass HHT error against its own 16x finer run falls
-with order 1.85 (1.6e-4, 5.3e-5, 1.4e-5, 3.5e-6 m for dt 2 ms to 0.25 ms, ratios tending to 4) and its finest run
-(dt = 15.6 us) agrees with Tsit5 to 1.4e-8 m; on the default pendulum the errors at fixed times are not monotone
-in dt (at t = 0.2 s: 7e-6, 1.4e-4, 8e-5 for dt 2, 1, 0.5 ms). So the floor is pre-asymptotic high-frequency
-content. Its probable source (the defect is measured, its share of the floor is not): the weight is lumped at the
-nodes (:func:`corojax.assembly.weight`, no nodal moments) while the consistent mass couples translations and
-rotations, so the weight is not ``M g``: a free beam of 4 elements released under gravity starts with ``a_z`` =
--73 m/s^2 at its ends and -15 m/s^2 at its middle and angular accelerations up to 2.2e3 rad/s^2, instead of a
-uniform -9.81 (:class:`LumpedMass`: exactly -9.81). The release excites the highest modes of the mesh, which HHT
-alpha = 0 does not damp and resolves only for ``omega h`` small (Tsit5 resolves them by its step control). A
-consistent gravity load (``M(x, q)`` times the rigid translation ``g``, with a matching potential for the energy
-bookkeeping) would remove the spurious excitation; it is not implemented.
+**Consistent mass and gravity: the HHT error floor explained (measured).** With :class:`ConsistentMass`, HHT alpha
+= 0 (``tol = 1e-12``) on ``flexible_pendulum(n=4)`` (1 s, max tip error over 50 rows against Tsit5 at rtol 1e-11
+with the same mass model) stays at 2.2e-4 L for dt = 1 ms and 0.5 ms (Newton tolerance 1e-10 or 1e-12 alike), then
+falls with order 2: 9.3e-5, 2.5e-5, 6.6e-6 L at dt = 0.25, 0.125, 0.0625 ms (ratios 3.65, 3.83). It is not a bug
+in HHT: on ``flexible_pendulum(n=4, E=5e5)`` at t = 0.2 s the consistent-mass HHT error against its own 16x finer
+run falls with order 1.85 (1.6e-4, 5.3e-5, 1.4e-5, 3.5e-6 m for dt 2 ms to 0.25 ms, ratios tending to 4) and its
+finest run (dt = 15.6 us) agrees with Tsit5 to 1.4e-8 m; on the default pendulum the errors at fixed times are not
+monotone in dt (at t = 0.2 s: 7e-6, 1.4e-4, 8e-5 for dt 2, 1, 0.5 ms). So the floor is pre-asymptotic
+high-frequency content. Its probable source (the defect is measured, its share of the floor is not): the weight is
+lumped at the nodes (:func:`corojax.assembly.weight`, no nodal moments) while the consistent mass couples
+translations and rotations, so the weight is not ``M g``: a free beam of 4 elements released under gravity starts
+with ``a_z`` = -73 m/s^2 at its ends and -15 m/s^2 at its middle and angular accelerations up to 2.2e3 rad/s^2,
+instead of a uniform -9.81 (:class:`LumpedMass`: exactly -9.81). The release excites the highest modes of the
+mesh, which HHT alpha = 0 does not damp and resolves only for ``omega h`` small (Tsit5 resolves them by its step
+control). A consistent gravity load (``M(x, q)`` times the rigid translation ``g``, with a matching potential for
+the energy bookkeeping) would remove the spurious excitation; it is not implemented.
 """
 
 from __future__ import annotations
