@@ -81,3 +81,12 @@ def test_midpoint_under_jit_and_vmap(tumbling):
     assert np.all(np.asarray(ok))
     assert err < 1e-12
     assert not np.allclose(np.asarray(xb[0]), np.asarray(xb[1]))
+
+
+def test_midpoint_rejects_damping_and_prescribed_motion(tumbling):
+    with pytest.raises(ValueError, match="damping"):
+        cj.simulate(tumbling, 0.1, 0.01, integrator=cj.Midpoint(), damping=cj.RayleighDamping(mass=1.0))
+    pinned = cj.scenes.flexible_pendulum(n=2).build()
+    motion = cj.PrescribedMotion(nodes=(0,), motion=lambda t: None)
+    with pytest.raises(ValueError):
+        cj.simulate(pinned, 0.1, 0.01, integrator=cj.Midpoint(), motion=motion)
