@@ -8,7 +8,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import assembly, dynamics, elements, first_order, linalg, rotations, scenes  # noqa: E402
+from . import assembly, dynamics, elements, first_order, linalg, results, rotations, scenes, validation  # noqa: E402
 from .dynamics import (  # noqa: E402
     HHT,
     AbstractIntegrator,
@@ -69,7 +69,9 @@ __all__ = [
     "assembly",
     "elements",
     "linalg",
+    "results",
     "rotations",
+    "validation",
     "scenes",
     "solve_static",
 ]

@@ -139,6 +139,9 @@ __all__ = [
 # regular matrix leaves max|A x - b| ~ eps |A| |x| <= eps cond(A) |b|: measured 1e-12 (cond 1e4) to 1.6e-5 (a
 # 12000-dof slender cantilever); singular matrices measured 1.0 to 6e2 (module docstring).
 DEFAULT_SINGULAR_RTOL = 1e-3
+# Lower-precision solves (float32 Dense) use at least this threshold: eps32 cond(A) reaches 1e-2..1 on ordinary
+# beam models (bend_45, 8 elements: cond 1.7e6, relative residual 1.7e-2), singular ones stay >= 1.
+LOW_PRECISION_SINGULAR_RTOL = 0.5
 
 _F64_EPS = float(np.finfo(np.float64).eps)
 
@@ -262,6 +265,8 @@ def _flag_singular(x: Array, residual: Array, b: Array, rtol: float | None, axis
     """``x`` with NaN in every column whose relative residual ``max|r| / max|b|`` exceeds ``rtol``."""
     if rtol is None:
         return x
+    if jnp.finfo(x.dtype).eps > _F64_EPS:
+        rtol = max(rtol, LOW_PRECISION_SINGULAR_RTOL)
     res = jnp.max(jnp.abs(residual), axis=axis, keepdims=True)
     scale = jnp.max(jnp.abs(b), axis=axis, keepdims=True)
     ok = res <= rtol * scale  # NaN residual -> False; b = 0 -> only an exact x = 0 passes

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from . import validation
 from .elements import beam as beam_element
 from .linalg import SparsityPattern
 from .model import DOF_NAMES, BeamGroup, DofMap, Model, StaticArray
@@ -288,6 +289,7 @@ class Scene:
             raise ValueError("the scene has no nodes")
         if self.n_beams == 0:
             raise ValueError("the scene has no elements")
+        validation.check_precision(self._input_dtypes(), dtype)
         n_nodes = self.n_nodes
         X = _stack_blocks(self._x_blocks, dtype)
         Q = _stack_blocks(self._q_blocks, dtype)
@@ -320,6 +322,24 @@ class Scene:
             dofs=dofs,
             length_scale=length_scale,
         )
+
+    def _input_dtypes(self):
+        """``(what, dtype)`` of every float value the user gave (for :func:`validation.check_precision`)."""
+        first = np.cumsum([0] + [len(b) for b in self._x_blocks])
+        yield from ((f"position of node {k}", jnp.result_type(b)) for k, b in zip(first, self._x_blocks))
+        yield from ((f"quaternion of node {k}", jnp.result_type(b)) for k, b in zip(first, self._q_blocks))
+        e0 = 0
+        for conn, sec, up in self._beam_blocks:
+            yield f"up vector of beam {e0}", jnp.result_type(up)
+            yield from ((f"section constant {n} of beam {e0}", jnp.result_type(getattr(sec, n))) for n in _SECTION_FIELDS)
+            e0 += conn.shape[0]
+        for node, f, m in self._loads:
+            yield from ((f"force on node {node}", jnp.result_type(f)), (f"moment on node {node}", jnp.result_type(m)))
+        yield from (("gravity", jnp.result_type(g)) for g in self._gravity)
+        for node, m, J in self._masses:
+            yield from ((f"mass at node {node}", jnp.result_type(m)), (f"inertia at node {node}", jnp.result_type(J)))
+        for node, (v, w) in self._velocities.items():
+            yield from ((f"velocity of node {node}", jnp.result_type(v)), (f"angular velocity of node {node}", jnp.result_type(w)))
 
     def _build_masses(self, n_nodes: int, dtype):
         mass = jnp.zeros((n_nodes,), dtype)
@@ -368,22 +388,9 @@ class Scene:
                              for k, (_, _, u) in zip(counts, self._beam_blocks)], dtype)
         upc = _concrete(ups)
         if Xc is not None:
-            chords = Xc[conn[:, 1]] - Xc[conn[:, 0]]
-            lengths = np.linalg.norm(chords, axis=1)
-            scale = max(float(np.max(np.abs(Xc))), float(np.max(lengths)), np.finfo(np.float64).tiny)
-            for e in np.nonzero(lengths <= 1e-10 * scale)[0]:
-                i, j = conn[e]
-                raise ValueError(
-                    f"beam {e} (nodes {i} -> {j}) has zero or nearly zero length {lengths[e]:.3g}; merge its nodes"
-                )
-            if upc is not None:
-                up_norm = np.linalg.norm(upc, axis=1)
-                sine = np.linalg.norm(np.cross(chords / lengths[:, None], upc), axis=1) / np.where(up_norm > 0, up_norm, 1)
-                for e in np.nonzero((up_norm == 0) | (sine < 1e-6))[0]:
-                    raise ValueError(
-                        f"beam {e} (nodes {conn[e, 0]} -> {conn[e, 1]}): its up vector {upc[e]} is parallel to the beam"
-                        " axis (or zero); choose an up vector that is not along the beam"
-                    )
+            validation.check_beam_geometry(conn, Xc, upc)
+            validation.check_coincident_nodes(Xc, conn.reshape(-1))
+        validation.check_duplicate_beams(conn)
         section_fields = {}
         first = np.cumsum([0] + counts[:-1])
         for name in _SECTION_FIELDS:
@@ -394,10 +401,7 @@ class Scene:
                     raise ValueError(f"beam {e0}: section constant {name} must be a scalar, got shape {jnp.shape(v)}")
                 c = _concrete(v)
                 if c is not None:
-                    bad = not np.isfinite(c) or (c < 0 if name == "density" else c <= 0)
-                    if bad:
-                        need = "finite and >= 0" if name == "density" else "finite and > 0"
-                        raise ValueError(f"beam {e0}: section constant {name} = {c} must be {need}")
+                    validation.check_section_constant(name, c, f"beam {e0}")
                     blocks.append(np.full((k,), float(c)))
                 else:
                     blocks.append(jnp.broadcast_to(v, (k,)))

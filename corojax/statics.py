@@ -14,7 +14,7 @@ import numpy as np
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from . import assembly
+from . import assembly, validation
 from .linalg import AbstractLinearSolver, default_solver
 from .model import Model
 from .tangents import AbstractTangent, AutodiffTangent
@@ -35,6 +35,11 @@ class RESULTS(eqx.Enumeration):
         "mechanism (check the supports) or at a bifurcation/limit point (try arc_length)."
     )
     nonfinite_residual = "The residual became non-finite (NaN or inf): check the input values."
+    invalid_model = (
+        "The model holds invalid values (non-finite coordinates, loads or section constants, a non-positive "
+        "section constant, a negative density or a non-unit quaternion). They were traced (the scene was built "
+        "under jit/vmap/grad), so Scene.build() could not refuse them: check the values passed to the Scene."
+    )
     step_failed = (
         "A time step did not converge, even after halving it the maximum number of times (max_cutbacks). Try a "
         "smaller dt, numerical damping (HHT alpha < 0), or more Newton iterations (max_iterations)."
@@ -118,6 +123,16 @@ def _converged(rn, dn, force_scale, tol: float, increment_tol: float):
     under small loads cannot go below eps * stiffness * coordinates), AND increment below ``increment_tol``."""
     roundoff = 100.0 * jnp.finfo(jnp.result_type(rn)).eps
     return ((rn <= tol * force_scale) | (dn <= roundoff)) & (dn <= increment_tol)
+
+
+def default_tolerances(dtype, tol: float | None = None, increment_tol: float | None = None) -> tuple[float, float]:
+    """Newton tolerances for a model of ``dtype``, the given ones where not None: ``tol = max(1e-8, 1e3 eps)``,
+    ``increment_tol = max(1e-6, 1e2 eps)`` (float64: 1e-8 and 1e-6; float32: 1.2e-4 and 1.2e-5, which its
+    round-off can reach)."""
+    eps = float(jnp.finfo(dtype).eps)
+    tol = max(1e-8, 1e3 * eps) if tol is None else float(tol)
+    increment_tol = max(1e-6, 1e2 * eps) if increment_tol is None else float(increment_tol)
+    return tol, increment_tol
 
 
 def _increment_norm(model: Model, du: Array) -> Array:
@@ -261,12 +276,14 @@ def _solve_static(
         return (x, q, lam, dlam, ok), (reached, iters, ncut, hist, status, lam, x, q)
 
     targets = jnp.arange(1, steps + 1, dtype=dtype) / steps
-    init = (model.x0, model.q0, jnp.asarray(0.0, dtype), jnp.asarray(nominal, dtype), jnp.asarray(True))
+    invalid = validation.invalid_values(model)  # traced values Scene.build() could not check: no level is tried
+    init = (model.x0, model.q0, jnp.asarray(0.0, dtype), jnp.asarray(nominal, dtype), ~invalid)
     (x, q, lam, _, ok), out = jax.lax.scan(level, init, targets)
     reached, iters, ncut, hist, statuses, lams, xs, qs = out
     # the status of the first level that failed (successful if none did)
     first_fail = jnp.argmin(reached)
     status = RESULTS.where(jnp.all(reached), RESULTS.successful, jax.tree.map(lambda s: s[first_fail], statuses))
+    status = RESULTS.where(invalid, RESULTS.invalid_model, status)
     return StaticResult(
         x=x,
         q=q,
@@ -289,8 +306,8 @@ def solve_static(
     *,
     tangent: AbstractTangent = AutodiffTangent(),
     linear_solver: AbstractLinearSolver | None = None,
-    tol: float = 1e-8,
-    increment_tol: float = 1e-6,
+    tol: float | None = None,
+    increment_tol: float | None = None,
     max_iterations: int = 25,
     max_cutbacks: int = 10,
     line_search_steps: int = 0,
@@ -330,6 +347,7 @@ def solve_static(
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     if not isinstance(tangent, AbstractTangent):
         raise ValueError(f"tangent must be a corojax tangent strategy (e.g. cj.AutodiffTangent()), got {tangent!r}")
+    validation.check_mechanism(model)
     if linear_solver is None:
         linear_solver = default_solver()
     result = _solve_static_jit(
@@ -337,8 +355,7 @@ def solve_static(
         steps,
         tangent,
         linear_solver,
-        float(tol),
-        float(increment_tol),
+        *default_tolerances(model.dtype, tol, increment_tol),
         int(max_iterations),
         int(max_cutbacks),
         int(line_search_steps),
@@ -511,8 +528,8 @@ def arc_length(
     *,
     tangent: AbstractTangent = AutodiffTangent(),
     linear_solver: AbstractLinearSolver | None = None,
-    tol: float = 1e-8,
-    increment_tol: float = 1e-6,
+    tol: float | None = None,
+    increment_tol: float | None = None,
     max_iterations: int = 25,
     target_iterations: int = 5,
     ds_min_factor: float = 1.0 / 1024.0,
@@ -553,6 +570,7 @@ def arc_length(
         ok = True
     if not ok:
         raise ValueError(f"ds must be a positive finite arc length, got {ds}")
+    validation.check_mechanism(model)
     if linear_solver is None:
         linear_solver = default_solver()
     path = _arc_length_jit(
@@ -561,8 +579,7 @@ def arc_length(
         max_steps,
         tangent,
         linear_solver,
-        float(tol),
-        float(increment_tol),
+        *default_tolerances(model.dtype, tol, increment_tol),
         int(max_iterations),
         int(target_iterations),
         float(ds_min_factor),

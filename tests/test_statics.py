@@ -111,15 +111,16 @@ def test_failure_is_reported_and_raised_with_state():
     sec = cj.BeamSection.rectangle(E=1e7, nu=0.3, width=1.0, height=1.0)
     sc = cj.Scene()
     ids = sc.add_beam_line([0, 0, 0], [10.0, 0, 0], n=2, section=sec)
-    sc.fix(ids[0], "x y z")  # pinned: free to rotate about its axis -> mechanism (torsion about x)
-    sc.add_load(ids[-1], force=(0.0, 0.0, -1.0))
+    sc.fix(ids[0])
+    sc.add_load(ids[-1], force=(0.0, 0.0, -1.0e4))
     model = sc.build()
-    res = cj.solve_static(model, steps=2, throw=False, max_iterations=5, max_cutbacks=2)
+    # one Newton iteration per attempt cannot converge (a mechanism is refused before the solve: test_validation)
+    res = cj.solve_static(model, steps=2, throw=False, max_iterations=1, max_cutbacks=2)
     assert not bool(res.success)
     assert res.message
     assert bool(jnp.all(jnp.isfinite(res.x))) and bool(jnp.all(jnp.isfinite(res.q)))
     with pytest.raises(cj.SolverError) as info:
-        cj.solve_static(model, steps=2, max_iterations=5, max_cutbacks=2)
+        cj.solve_static(model, steps=2, max_iterations=1, max_cutbacks=2)
     assert bool(jnp.all(jnp.isfinite(info.value.result.x)))
 
 
