@@ -508,7 +508,8 @@ class HHT(AbstractIntegrator):
     - ``tangent``: stiffness tangent strategy (default :class:`~corojax.AutodiffTangent`).
     - ``tol``, ``increment_tol``: Newton converges when ``|r| <= tol * scale`` (``scale`` the largest of the
       inertia, internal and external force norms of the iterate) or the increment is at round-off, AND the
-      scaled increment is ``<= increment_tol`` (translations over the model length, rotations in radians).
+      scaled increment is ``<= increment_tol`` (translations over the model length, rotations in radians). A
+      float32 model uses at least ``1e3 eps`` and ``1e2 eps`` (its round-off floor).
     - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: step halvings allowed per step.
     """
 
@@ -540,6 +541,9 @@ class HHT(AbstractIntegrator):
 def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, save_every, linear_solver):
     dtype = model.dtype
     alpha, beta, gamma = hht.alpha, hht.beta, hht.gamma
+    # float32 cannot reach the float64 defaults: never ask for less than its round-off (float64: unchanged)
+    eps = float(jnp.finfo(dtype).eps)
+    tol, increment_tol = max(hht.tol, 1e3 * eps), max(hht.increment_tol, 1e2 * eps)
     mask = _free_mask(model)
     free = model.dofs.free.array
     solver_state = linear_solver.init(model.dofs.pattern())
@@ -664,7 +668,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             r, scale, g1, rates = residual(start, g_start, x, q, h, t1)
             rnorm = jnp.linalg.norm(r)
             bad = ~jnp.isfinite(rnorm)
-            done = (it > 0) & _converged(rnorm, dn, scale, hht.tol, hht.increment_tol) & ~bad
+            done = (it > 0) & _converged(rnorm, dn, scale, tol, increment_tol) & ~bad
 
             def correct(_):
                 values = (1.0 + alpha) * assembly.tangent_values(model, x, q, load(t1), hht.tangent)

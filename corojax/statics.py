@@ -327,7 +327,8 @@ def solve_static(
     - ``tol``: converged when ``|r| <= tol * |f_ref|`` (2-norm over free dofs, reference load at factor 1; 1
       if there is no load) AND the last increment ``<= increment_tol`` (max-norm, translations divided by the
       model's length scale, rotations in radians). An increment below ``100 eps`` also counts as converged: the
-      residual has then reached its round-off floor.
+      residual has then reached its round-off floor. Defaults (``None``): :func:`default_tolerances` of the
+      model's dtype (float64: ``tol = 1e-8``, ``increment_tol = 1e-6``; float32: ``1.2e-4`` and ``1.2e-5``).
     - ``max_iterations``: Newton iterations per attempt.
     - ``line_search_steps``: at most this many regula-falsi steps of Crisfield's energy line search (on
       ``s(alpha) = du . r(x + alpha du)``, used when the full step overshoots by ``s(1) > |s(0)| / 2``). Off (0)
@@ -338,6 +339,10 @@ def solve_static(
       diverge; it has not been shown to help any canonical scene.
     - ``throw``: raise :class:`SolverError` (carrying the result) when the solve fails; with ``False`` the
       failure is only reported in ``status`` (use this under ``vmap``).
+
+    A model whose supports leave a rigid-body motion free raises ``ValueError`` naming it before anything is
+    compiled (:func:`corojax.validation.check_mechanism`; skipped when the positions are traced, then the solve
+    reports ``singular_tangent``). Traced values that ``Scene.build`` could not check give ``invalid_model``.
 
     **Returns:** a :class:`StaticResult`.
     """
