@@ -8,7 +8,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import assembly, batch, dynamics, elements, first_order, linalg, rotations, scenes  # noqa: E402
+from . import assembly, batch, dynamics, elements, first_order, linalg, results, rotations, scenes, validation  # noqa: E402
 from .dynamics import (  # noqa: E402
     HHT,
     AbstractIntegrator,
@@ -74,7 +74,9 @@ __all__ = [
     "enable_compilation_cache",
     "elements",
     "linalg",
+    "results",
     "rotations",
+    "validation",
     "scenes",
     "solve_static",
 ]
