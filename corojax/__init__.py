@@ -8,7 +8,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import assembly, dynamics, elements, first_order, linalg, rotations, scenes  # noqa: E402
+from . import assembly, dynamics, elements, first_order, io, linalg, meshes, rotations, scenes  # noqa: E402
 from .dynamics import (  # noqa: E402
     HHT,
     AbstractIntegrator,
@@ -27,7 +27,7 @@ from .first_order import Diffrax  # noqa: E402
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
 from .model import Model  # noqa: E402
 from .scene import Scene  # noqa: E402
-from .sections import BeamSection, SolidMaterial  # noqa: E402
+from .sections import BeamSection, Material, SolidMaterial  # noqa: E402
 from .statics import RESULTS, ArcLengthPath, SolverError, StaticPath, StaticResult, arc_length, solve_static  # noqa: E402
 from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, SymmetricCRFTangent  # noqa: E402
 
@@ -49,11 +49,14 @@ __all__ = [
     "HHT",
     "Diffrax",
     "first_order",
+    "io",
+    "meshes",
     "AbstractTangent",
     "ArcLengthPath",
     "AutoSolver",
     "AutodiffTangent",
     "BeamSection",
+    "Material",
     "CRFTangent",
     "Dense",
     "Model",

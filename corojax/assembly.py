@@ -7,6 +7,9 @@ sparsity pattern fixed at build time (``model.dofs.pattern()``).
 Residual: ``r = f_int(x, q) - lam * f_ext(q)`` where ``f_ext`` holds the dead world forces and the dead world
 moments expressed in the current node frames, ``R_i^T m_i``. Its tangent includes the load stiffness of those
 moments, ``d(-lam R_i^T m_i)/d(dphi_i) = -lam skew(R_i^T m_i)``.
+
+Solid groups (:class:`~corojax.model.SolidGroup`, one per element type) act on point nodes only: their forces
+and tangents fill the translational dofs; the rest positions are ``model.x0[nodes]``.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from .tangents import AbstractTangent
 
 __all__ = [
     "beam_forces",
+    "solid_forces",
     "internal_force",
     "external_force",
     "node_mass",
@@ -47,10 +51,26 @@ def beam_forces(model: Model, x: Positions, q: Quaternions) -> Float[Array, "e 1
     return jax.vmap(beam_element.internal_force)(xe, qe, model.beams.reference, model.beams.section)
 
 
+def _solid_state(model: Model, group, x: Positions):
+    conn = group.nodes.array
+    return x[conn], model.x0[conn]
+
+
+def solid_forces(model: Model, x: Positions) -> tuple[Float[Array, "e 3*n"], ...]:
+    """Co-rotated internal forces of every solid group, one ``(e, 3n)`` array per group (world axes)."""
+    return tuple(
+        jax.vmap(g.element.internal_force)(*_solid_state(model, g, x), g.material) for g in model.solids
+    )
+
+
 def internal_force(model: Model, x: Positions, q: Quaternions) -> Float[Array, " dofs"]:
     """Assembled internal force on all ``6 n_nodes`` dofs (world forces, node-frame moments)."""
     f = jnp.zeros(model.dofs.n_dofs, x.dtype)
-    return f.at[model.dofs.beam_dofs.array.reshape(-1)].add(beam_forces(model, x, q).reshape(-1))
+    if model.beams is not None:
+        f = f.at[model.dofs.beam_dofs.array.reshape(-1)].add(beam_forces(model, x, q).reshape(-1))
+    for dofs, fe in zip(model.dofs.solid_dofs, solid_forces(model, x)):
+        f = f.at[dofs.array.reshape(-1)].add(fe.reshape(-1))
+    return f
 
 
 def node_mass(model: Model) -> Float[Array, " nodes"]:
@@ -65,8 +85,14 @@ def node_mass(model: Model) -> Float[Array, " nodes"]:
 
 
 def weight(model: Model) -> Float[Array, "nodes 3"]:
-    """Nodal weights in world axes, ``node_mass * gravity`` (zero without gravity), ``(n_nodes, 3)``."""
-    return node_mass(model)[:, None] * model.gravity[None, :]
+    """Nodal weights in world axes (zero without gravity), ``(n_nodes, 3)``: ``node_mass * gravity`` plus the
+    consistent body-force loads ``int rho N_a g dV`` of the solids."""
+    w = node_mass(model)[:, None] * model.gravity[None, :]
+    for g in model.solids:
+        X0 = model.x0[g.nodes.array]
+        load = jax.vmap(g.element.gravity_load, in_axes=(0, 0, None))(X0, g.material, model.gravity)
+        w = w.at[g.nodes.array].add(load.reshape(g.count, -1, 3))
+    return w
 
 
 def external_force(model: Model, q: Quaternions, load_factor, gravity_factor=None) -> Float[Array, " dofs"]:
@@ -89,12 +115,17 @@ def tangent_values(
 ) -> Float[Array, " nnz"]:
     """Values of the free-dof tangent ``d r / d(dx, dphi)`` on ``model.dofs.pattern()``."""
     d = model.dofs
-    xe, qe = _beam_state(model, x, q)
-    Ke = jax.vmap(tangent.beam)(xe, qe, model.beams.reference, model.beams.section)
     nnz = d.pattern_rows.array.shape[0]
-    values = jax.ops.segment_sum(
-        Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
-    )
+    values = jnp.zeros((nnz,), x.dtype)
+    if model.beams is not None:
+        xe, qe = _beam_state(model, x, q)
+        Ke = jax.vmap(tangent.beam)(xe, qe, model.beams.reference, model.beams.section)
+        values = values + jax.ops.segment_sum(
+            Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
+        )
+    for g, entries, slots in zip(model.solids, d.solid_entries, d.solid_slots):
+        Ke = jax.vmap(lambda xe, X0e, mat: tangent.solid(g.element, xe, X0e, mat))(*_solid_state(model, g, x), g.material)
+        values = values + jax.ops.segment_sum(Ke.reshape(-1)[entries.array], jnp.asarray(slots.array), num_segments=nnz)
     m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
     K_load = -load_factor * jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)
     return values.at[d.node_rot_slots.array].add(K_load.reshape(-1)[d.node_rot_entries.array])

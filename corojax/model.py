@@ -13,10 +13,11 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .elements.beam import BeamReference
+from .elements.solid import AbstractSolid
 from .linalg import SparsityPattern
-from .sections import BeamSection
+from .sections import BeamSection, Material
 
-__all__ = ["StaticArray", "BeamGroup", "DofMap", "Model", "DOF_NAMES"]
+__all__ = ["StaticArray", "BeamGroup", "SolidGroup", "DofMap", "Model", "DOF_NAMES"]
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 
@@ -65,12 +66,40 @@ class BeamGroup(eqx.Module):
         return self.nodes.array.shape[0]
 
 
+class SolidGroup(eqx.Module):
+    """All co-rotated solid elements of one type (e.g. every Tetra10 of a model).
+
+    **Fields:**
+    - ``element``: the element type, e.g. :class:`~corojax.elements.tetra.Tetra10` ``()`` (a Module without fields).
+    - ``nodes``: static ``(e, n)`` point-node ids of each element, in the element's (VTK) node order.
+    - ``material``: :class:`~corojax.Material` with one value per element (arrays of shape ``(e,)``).
+
+    Rest positions are ``model.x0[nodes]``, so gradients with respect to the coordinates flow through ``x0``.
+    """
+
+    element: AbstractSolid
+    nodes: StaticArray = eqx.field(static=True)
+    material: Material
+
+    @property
+    def count(self) -> int:
+        return self.nodes.array.shape[0]
+
+    @property
+    def name(self) -> str:
+        return type(self.element).__name__
+
+
 class DofMap(eqx.Module):
     """Static numbering of the degrees of freedom.
 
     Node ``i`` owns global dofs ``6 i .. 6 i + 5`` ordered ``(x, y, z, rx, ry, rz)``: translations in world axes,
     rotation increments in the node frame. ``free`` lists the global dofs that are not fixed, in increasing
     order; the linear systems are assembled on free dofs only (fixed dofs are eliminated).
+
+    A point node (``Scene.add_point``, solids) has 3 dofs: its three rotation slots exist in the global numbering
+    (so every per-node array keeps the shape ``(n_nodes, 6)``) but are always eliminated, never free; its
+    quaternion stays the identity. ``point`` flags those nodes.
     """
 
     n_nodes: int = eqx.field(static=True)
@@ -85,6 +114,10 @@ class DofMap(eqx.Module):
     node_slots: StaticArray = eqx.field(static=True)
     pattern_rows: StaticArray = eqx.field(static=True)  # (nnz,) unique COO pattern on free dofs
     pattern_cols: StaticArray = eqx.field(static=True)
+    point: StaticArray | None = eqx.field(static=True, default=None)  # (n_nodes,) bool: point node (3 dofs)
+    solid_dofs: tuple[StaticArray, ...] = eqx.field(static=True, default=())  # per solid group: (e, 3n) global dofs
+    solid_entries: tuple[StaticArray, ...] = eqx.field(static=True, default=())  # flat ids of free-free entries
+    solid_slots: tuple[StaticArray, ...] = eqx.field(static=True, default=())  # their slots in the pattern
 
     def pattern(self) -> SparsityPattern:
         """The sparsity pattern of the free-dof tangent (index arrays as JAX arrays)."""
@@ -108,10 +141,13 @@ class Model(eqx.Module):
     - ``x0``: ``(n_nodes, 3)`` reference positions (world).
     - ``q0``: ``(n_nodes, 4)`` reference node quaternions (node frame to world, scalar first).
     - ``beams``: :class:`BeamGroup` or ``None`` when the scene has no beams.
+    - ``solids``: one :class:`SolidGroup` per solid element type the scene uses (empty tuple without solids), in
+      the order Tetra4, Tetra10, Hexa8, Hexa20.
     - ``force``: ``(n_nodes, 3)`` dead nodal forces in world axes at load factor 1 (gravity not included).
     - ``moment``: ``(n_nodes, 3)`` dead nodal moments in world axes at load factor 1.
     - ``gravity``: ``(3,)`` gravity acceleration in world axes (zero without ``add_gravity``); the weight of the
-      beams (half of each element to each end node) and of the point masses, :func:`corojax.assembly.weight`.
+      beams (half of each element to each end node), of the point masses and the consistent body-force load of
+      the solids, :func:`corojax.assembly.weight`.
     - ``point_mass``: ``(n_nodes,)`` point masses added by ``Scene.add_mass``.
     - ``point_inertia``: ``(n_nodes, 3, 3)`` their rotary inertia tensors in node axes.
     - ``v0``: ``(n_nodes, 3)`` initial velocities (world axes), ``w0``: ``(n_nodes, 3)`` initial angular
@@ -132,6 +168,7 @@ class Model(eqx.Module):
     w0: Float[Array, "nodes 3"]
     dofs: DofMap
     length_scale: Float[Array, ""]
+    solids: tuple[SolidGroup, ...] = ()
 
     @property
     def n_nodes(self) -> int:

@@ -16,13 +16,19 @@ import numpy as np
 from jaxtyping import Array
 
 from .elements import beam as beam_element
+from .elements.hexa import Hexa8, Hexa20
+from .elements.solid import AbstractSolid
+from .elements.tetra import Tetra4, Tetra10
 from .linalg import SparsityPattern
-from .model import DOF_NAMES, BeamGroup, DofMap, Model, StaticArray
-from .sections import BeamSection
+from .model import DOF_NAMES, BeamGroup, DofMap, Model, SolidGroup, StaticArray
+from .sections import BeamSection, Material
 
 __all__ = ["Scene"]
 
 _SECTION_FIELDS = ("E", "G", "A", "Iy", "Iz", "J", "density")
+_MATERIAL_FIELDS = ("E", "nu", "density")
+SOLID_TYPES: tuple[type[AbstractSolid], ...] = (Tetra4, Tetra10, Hexa8, Hexa20)
+"""Solid element types, in the order of ``Model.solids``."""
 
 
 def _concrete(value):
@@ -77,7 +83,11 @@ _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 class Scene:
-    """Builder of a structure: nodes, beams, supports and loads.
+    """Builder of a structure: nodes, beams, solids, supports and loads.
+
+    Rotational nodes (``add_node``: position and orientation, 6 dofs) carry beams; point nodes (``add_point``:
+    position only, 3 dofs ``x y z``) carry solids. ``res.x`` of a solve holds every node's position; ``res.q``
+    is the identity quaternion for point nodes.
 
     ```python
     sc = cj.Scene()
@@ -94,6 +104,8 @@ class Scene:
         self._x_blocks: list = []  # (k, 3) blocks of node positions
         self._q_blocks: list = []  # (k, 4) blocks of node quaternions
         self._node_block: list[tuple[int, int]] = []  # node id -> (block, row)
+        self._block_point: list[bool] = []  # per block: point nodes (3 dofs) or rotational nodes
+        self._solid_blocks: dict[type, list[tuple[np.ndarray, Material]]] = {t: [] for t in SOLID_TYPES}
         self._beam_blocks: list[tuple[np.ndarray, BeamSection, object]] = []  # (conn (k, 2), section, up (3,))
         self._n_beams = 0
         self._fixed: dict[int, set[int]] = {}
@@ -111,12 +123,23 @@ class Scene:
     def n_beams(self) -> int:
         return self._n_beams
 
-    def _add_node_block(self, x, q=None) -> list[int]:
+    def n_solids(self, element: type[AbstractSolid] | None = None) -> int:
+        """Number of solid elements of type ``element`` (e.g. ``cj.elements.tetra.Tetra4``), or of all types."""
+        types = SOLID_TYPES if element is None else (element,)
+        return sum(c.shape[0] for t in types for c, _ in self._solid_blocks[t])
+
+    def is_point(self, node: int) -> bool:
+        """Whether ``node`` is a point node (3 dofs, from ``add_point``) rather than a rotational node."""
+        node = self._node_id(node, "is_point")
+        return self._block_point[self._node_block[node][0]]
+
+    def _add_node_block(self, x, q=None, point: bool = False) -> list[int]:
         k = x.shape[0]
         first = self.n_nodes
         b = len(self._x_blocks)
         self._x_blocks.append(x)
         self._q_blocks.append(np.tile(_IDENTITY, (k, 1)) if q is None else q)
+        self._block_point.append(point)
         self._node_block.extend((b, r) for r in range(k))
         return list(range(first, first + k))
 
@@ -140,9 +163,22 @@ class Scene:
             qv = qv[None, :]
         return self._add_node_block(xv[None, :], qv)[0]
 
+    def add_point(self, x) -> int:
+        """Add a point node (3 translational dofs, for solids) at ``x`` (3,). Returns its id."""
+        xv = _vector(x, 3, f"position of node {self.n_nodes}")
+        return self._add_node_block(xv[None, :], point=True)[0]
+
+    def add_points(self, points) -> list[int]:
+        """Add point nodes at ``points`` (k, 3) in one block; returns their ``k`` consecutive ids."""
+        c = _concrete(points)
+        shape = np.shape(c) if c is not None else jnp.shape(points)
+        if len(shape) != 2 or shape[1] != 3 or shape[0] < 1:
+            raise ValueError(f"add_points: points must have shape (k >= 1, 3), got {shape}")
+        return self._add_node_block(_floats(points, tuple(shape), "add_points points"), point=True)
+
     def _node_id(self, node, what: str) -> int:
         if isinstance(node, (bool, np.bool_)) or not isinstance(node, (int, np.integer)):
-            raise ValueError(f"{what}: node ids are integers returned by add_node, got {node!r}")
+            raise ValueError(f"{what}: node ids are integers returned by add_node or add_point, got {node!r}")
         node = int(node)
         if not 0 <= node < self.n_nodes:
             raise ValueError(f"{what}: unknown node id {node} (the scene has {self.n_nodes} nodes)")
@@ -160,6 +196,7 @@ class Scene:
         if np.any(same):
             e = self._n_beams + int(np.argmax(same))
             raise ValueError(f"beam {e} connects node {conn[same][0, 0]} to itself")
+        self._require_kind(conn, point=False, what=f"beam {self._n_beams}")
         self._beam_blocks.append((conn, section, _vector(up, 3, f"up vector of {what}")))
         self._n_beams += conn.shape[0]
 
@@ -203,6 +240,37 @@ class Scene:
         self._add_beam_block(np.stack([ids[:-1], ids[1:]], axis=1), section, up, "add_beam_polyline")
         return ids
 
+    def add_mesh(self, mesh, *, material: Material) -> np.ndarray:
+        """Add the volume cells of a ``meshio.Mesh`` as solids: ``tetra`` (Tetra4), ``tetra10``, ``hexahedron``
+        (Hexa8) and ``hexahedron20`` (Hexa20); meshio uses the VTK node orders. Vertex, line and surface cells (the
+        boundary entities of a gmsh file) are skipped; other volume cells raise a ValueError.
+
+        Only the points that volume cells use become point nodes. **Returns:** ``(len(mesh.points),)`` int array:
+        the node id of each mesh point, ``-1`` for unused points."""
+        volume = {"tetra": Tetra4, "tetra10": Tetra10, "hexahedron": Hexa8, "hexahedron20": Hexa20}
+        skipped = {"vertex", "line", "line3", "triangle", "triangle6", "quad", "quad8", "quad9"}
+        points = np.asarray(mesh.points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] not in (2, 3):
+            raise ValueError(f"add_mesh: mesh points must have shape (k, 3), got {points.shape}")
+        if points.shape[1] == 2:
+            raise ValueError("add_mesh: the mesh is two-dimensional (points (k, 2)); solids need 3-D points")
+        blocks = []
+        for block in mesh.cells:
+            if block.type in volume:
+                blocks.append((volume[block.type], np.asarray(block.data, dtype=np.int64)))
+            elif block.type not in skipped:
+                raise ValueError(f"add_mesh: unsupported cell type {block.type!r}; supported volume cells: {list(volume)}")
+        if not blocks:
+            raise ValueError("add_mesh: the mesh has no tetra, tetra10, hexahedron or hexahedron20 cells")
+        used = np.zeros(len(points), dtype=bool)
+        for _, data in blocks:
+            used[data.ravel()] = True
+        ids = -np.ones(len(points), dtype=np.int64)
+        ids[used] = self.add_points(points[used])
+        for element, data in blocks:
+            self.add_solids(element, ids[data], material=material)
+        return ids
+
     # ------------------------------------------------------------------ supports and loads
     def fix(self, node: int, dofs: str | Sequence[str] = "all") -> None:
         """Fix dofs of ``node``: ``"all"`` or names among ``x y z rx ry rz`` (a string or a list).
@@ -210,16 +278,21 @@ class Scene:
         Rotational dofs are increments in the node frame (= world axes at rest for default node frames)."""
         node = self._node_id(node, "fix")
         names = dofs.split() if isinstance(dofs, str) else list(dofs)
+        point = self.is_point(node)
         if names == ["all"]:
-            names = list(DOF_NAMES)
+            names = list(DOF_NAMES[:3] if point else DOF_NAMES)
         for name in names:
             if name not in DOF_NAMES:
                 raise ValueError(f"fix(node {node}): unknown dof name {name!r}; use 'all' or any of {' '.join(DOF_NAMES)}")
+            if point and name in DOF_NAMES[3:]:
+                raise ValueError(f"fix(node {node}): {name!r} is a rotation, but node {node} is a point node (dofs x y z)")
         self._fixed.setdefault(node, set()).update(DOF_NAMES.index(n) for n in names)
 
     def add_load(self, node: int, force=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0.0)) -> None:
-        """Dead nodal force and moment (world axes), scaled by the load factor."""
+        """Dead nodal force and moment (world axes), scaled by the load factor. Point nodes take forces only."""
         node = self._node_id(node, "add_load")
+        if self.is_point(node):
+            self._no_rotation(moment, node, "add_load: a moment")
         self._loads.append(
             (node, _vector(force, 3, f"force on node {node}"), _vector(moment, 3, f"moment on node {node}"))
         )
@@ -234,6 +307,8 @@ class Scene:
         """Point mass (kg) at ``node`` with an optional rotary inertia in node axes: ``(3,)`` principal moments or a
         symmetric ``(3, 3)`` tensor (kg m^2). Adds to the beams' own mass in dynamics and to the weight."""
         node = self._node_id(node, "add_mass")
+        if inertia is not None and self.is_point(node):
+            self._no_rotation(inertia, node, "add_mass: a rotary inertia")
         m = _floats(mass, (), f"mass at node {node}")
         mc = _concrete(m)
         if mc is not None and mc < 0:
@@ -259,6 +334,8 @@ class Scene:
         """Initial velocity of ``node`` for dynamics: ``v`` (3,) in world axes, angular velocity ``w`` (3,) in the
         node's own axes (world axes for default node frames at rest). Replaces an earlier call for the node."""
         node = self._node_id(node, "set_velocity")
+        if self.is_point(node):
+            self._no_rotation(w, node, "set_velocity: an angular velocity")
         self._velocities[node] = (_vector(v, 3, f"velocity of node {node}"), _vector(w, 3, f"angular velocity of node {node}"))
 
     def set_rigid_velocity(self, velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), center=(0.0, 0.0, 0.0)) -> None:
@@ -276,7 +353,80 @@ class Scene:
         concrete = all(_concrete(a) is not None for a in (vel, omega, c)) and _concrete(X) is not None
         for i in range(self.n_nodes):
             vi, wi = (np.asarray(v_all[i]), np.asarray(w_all[i])) if concrete else (v_all[i], w_all[i])
+            if self._block_point[self._node_block[i][0]]:
+                wi = np.zeros(3)  # point nodes have no rotation
             self._velocities[i] = (vi, wi)
+
+    def _no_rotation(self, value, node: int, what: str) -> None:
+        c = _concrete(value)
+        if c is None or np.any(c != 0):
+            raise ValueError(f"{what} on node {node}, a point node (3 translational dofs): use a rotational node")
+
+    def _require_kind(self, conn: np.ndarray, point: bool, what: str) -> None:
+        kinds = np.array(self._block_point)[np.array([self._node_block[i][0] for i in conn.ravel()], dtype=np.int64)]
+        bad = kinds != point
+        if np.any(bad):
+            node = int(conn.ravel()[np.argmax(bad)])
+            need, got = ("point", "rotational") if point else ("rotational", "point")
+            raise ValueError(f"{what}: node {node} is a {got} node; {what.split()[0]} elements need {need} nodes"
+                             f" (add_{'point' if point else 'node'})")
+
+    # ------------------------------------------------------------------ solids
+    def add_solids(self, element: type[AbstractSolid], nodes, *, material: Material) -> list[int]:
+        """Add solid elements of type ``element`` (``Tetra4``, ``Tetra10``, ``Hexa8`` or ``Hexa20`` of
+        :mod:`corojax.elements`) on point nodes ``nodes`` (k, n) in VTK node order, all of one ``material``
+        (scalar constants, or arrays of shape ``(k,)``: one value per element). Returns their ids within the type."""
+        if element not in SOLID_TYPES:
+            raise ValueError(f"add_solids: element must be one of {[t.__name__ for t in SOLID_TYPES]}, got {element!r}")
+        name, n = element.__name__, element.n_nodes
+        first = self.n_solids(element)
+        conn = np.asarray(nodes)
+        if conn.ndim == 1:
+            conn = conn[None, :]
+        if conn.ndim != 2 or conn.shape[1] != n or conn.shape[0] < 1 or not np.issubdtype(conn.dtype, np.integer):
+            raise ValueError(f"{name} element {first}: nodes must be {n} integer node ids per element, got {np.asarray(nodes)!r}")
+        conn = conn.astype(np.int64)
+        bad = (conn < 0) | (conn >= self.n_nodes)
+        if np.any(bad):
+            e, a = np.argwhere(bad)[0]
+            raise ValueError(f"{name} element {first + e}: unknown node id {conn[e, a]} (the scene has {self.n_nodes} nodes)")
+        srt = np.sort(conn, axis=1)
+        rep_ = np.any(srt[:, 1:] == srt[:, :-1], axis=1)
+        if np.any(rep_):
+            e = int(np.argmax(rep_))
+            raise ValueError(f"{name} element {first + e} (nodes {conn[e].tolist()}) uses a node twice")
+        self._require_kind(conn, point=True, what=f"{name} element {first}")
+        if not isinstance(material, Material):
+            raise ValueError(f"{name} element {first}: material must be a corojax.Material, got {type(material).__name__}")
+        for field in _MATERIAL_FIELDS:
+            shape = jnp.shape(getattr(material, field))
+            if shape not in ((), (conn.shape[0],)):
+                raise ValueError(f"{name} element {first}: material constant {field} must be a scalar or have shape"
+                                 f" ({conn.shape[0]},), got {shape}")
+        self._solid_blocks[element].append((conn, material))
+        return list(range(first, first + conn.shape[0]))
+
+    def add_tetra4(self, nodes, *, material: Material) -> int:
+        """Linear co-rotated tetrahedron on 4 point nodes (VTK_TETRA order: any corner order; both handednesses
+        are accepted). Returns its id among the Tetra4 elements."""
+        return self.add_solids(Tetra4, nodes, material=material)[0]
+
+    def add_tetra10(self, nodes, *, material: Material) -> int:
+        """Quadratic tetrahedron on 10 point nodes, VTK_QUADRATIC_TETRA order: corners 0-3, then the mid-edge
+        nodes of the edges (0,1), (1,2), (0,2), (0,3), (1,3), (2,3). Returns its id among the Tetra10 elements."""
+        return self.add_solids(Tetra10, nodes, material=material)[0]
+
+    def add_hexa8(self, nodes, *, material: Material) -> int:
+        """Trilinear hexahedron on 8 point nodes, VTK_HEXAHEDRON order: bottom face 0-3 counter-clockwise seen
+        from the top (natural (-,-,-), (+,-,-), (+,+,-), (-,+,-)), then the top face 4-7 above them. Returns its id
+        among the Hexa8 elements."""
+        return self.add_solids(Hexa8, nodes, material=material)[0]
+
+    def add_hexa20(self, nodes, *, material: Material) -> int:
+        """Serendipity hexahedron on 20 point nodes, VTK_QUADRATIC_HEXAHEDRON order: corners 0-7 as Hexa8, then
+        the mid-edge nodes of (0,1), (1,2), (2,3), (3,0), (4,5), (5,6), (6,7), (7,4), (0,4), (1,5), (2,6), (3,7).
+        Returns its id among the Hexa20 elements."""
+        return self.add_solids(Hexa20, nodes, material=material)[0]
 
     # ------------------------------------------------------------------ build
     def build(self, dtype=None) -> Model:
@@ -286,15 +436,16 @@ class Scene:
             raise ValueError(f"dtype must be a floating type, got {dtype}")
         if self.n_nodes == 0:
             raise ValueError("the scene has no nodes")
-        if self.n_beams == 0:
+        if self.n_beams == 0 and self.n_solids() == 0:
             raise ValueError("the scene has no elements")
         n_nodes = self.n_nodes
         X = _stack_blocks(self._x_blocks, dtype)
         Q = _stack_blocks(self._q_blocks, dtype)
         Xc = _concrete(X)
 
-        beams = self._build_beams(X, Q, Xc, dtype)
-        dofs = self._build_dofs(beams)
+        beams = self._build_beams(X, Q, Xc, dtype) if self.n_beams else None
+        solids = self._build_solids(Xc, dtype)
+        dofs = self._build_dofs(beams, solids)
 
         force, moment = self._build_loads(n_nodes, dtype)
         gravity = sum((jnp.asarray(v, dtype) for v in self._gravity), jnp.zeros(3, dtype))
@@ -305,7 +456,8 @@ class Scene:
             length_scale = jnp.asarray(float(np.linalg.norm(Xc.max(axis=0) - Xc.min(axis=0))), dtype)
         else:
             length_scale = jnp.linalg.norm(jnp.max(X, axis=0) - jnp.min(X, axis=0))
-        length_scale = jnp.maximum(length_scale, jnp.max(beams.reference.length))
+        if beams is not None:
+            length_scale = jnp.maximum(length_scale, jnp.max(beams.reference.length))
         return Model(
             x0=X,
             q0=Q,
@@ -319,6 +471,7 @@ class Scene:
             w0=w0,
             dofs=dofs,
             length_scale=length_scale,
+            solids=solids,
         )
 
     def _build_masses(self, n_nodes: int, dtype):
@@ -406,13 +559,43 @@ class Scene:
         reference = jax.vmap(beam_element.beam_reference)(X[conn[:, 0]], X[conn[:, 1]], Q[conn[:, 0]], Q[conn[:, 1]], ups)
         return BeamGroup(nodes=StaticArray(conn), reference=reference, section=section)
 
-    def _build_dofs(self, beams: BeamGroup) -> DofMap:
+    def _build_solids(self, Xc, dtype) -> tuple[SolidGroup, ...]:
+        """One :class:`SolidGroup` per element type used; materials and (concrete) shapes validated."""
+        groups = []
+        for element in SOLID_TYPES:
+            blocks = self._solid_blocks[element]
+            if not blocks:
+                continue
+            name = element.__name__
+            conn = np.concatenate([c for c, _ in blocks])
+            fields, e0 = {n: [] for n in _MATERIAL_FIELDS}, 0
+            for c, mat in blocks:
+                k = c.shape[0]
+                values = {n: getattr(mat, n) for n in _MATERIAL_FIELDS}
+                concrete = {n: _concrete(v) for n, v in values.items()}
+                _check_material(name, e0, concrete)
+                for n, v in values.items():
+                    c_v = concrete[n]
+                    fields[n].append(np.broadcast_to(c_v, (k,)).astype(np.float64) if c_v is not None else jnp.broadcast_to(v, (k,)))
+                e0 += k
+            material = Material(**{n: _stack_blocks(b, dtype) for n, b in fields.items()})
+            if Xc is not None:
+                _check_solid_shapes(element(), Xc[conn], conn)
+            groups.append(SolidGroup(element=element(), nodes=StaticArray(conn), material=material))
+        return tuple(groups)
+
+    def _build_dofs(self, beams: BeamGroup | None, solids: tuple[SolidGroup, ...] = ()) -> DofMap:
         n_nodes = self.n_nodes
         fixed = np.zeros((n_nodes, 6), dtype=bool)
         for node, ks in self._fixed.items():
             fixed[node, sorted(ks)] = True
+        point = np.repeat(np.array(self._block_point, dtype=bool), [b.shape[0] for b in self._x_blocks])
+        fixed[point, 3:] = True  # point nodes: rotation slots always eliminated
         connected = np.zeros(n_nodes, dtype=bool)
-        connected[beams.nodes.array.ravel()] = True
+        if beams is not None:
+            connected[beams.nodes.array.ravel()] = True
+        for g in solids:
+            connected[g.nodes.array.ravel()] = True
         for node in np.nonzero(~connected & ~fixed.all(axis=1))[0]:
             raise ValueError(f"node {node} is not connected to any element and not fixed: fix it or connect it")
         fixed = fixed.ravel()
@@ -422,7 +605,7 @@ class Scene:
         g2f = -np.ones(6 * n_nodes, dtype=np.int64)
         g2f[free] = np.arange(free.size)
 
-        conn = beams.nodes.array
+        conn = beams.nodes.array if beams is not None else np.zeros((0, 2), dtype=np.int64)
         beam_dofs = (6 * conn[:, :, None] + np.arange(6)[None, None, :]).reshape(-1, 12)
         fr = g2f[beam_dofs]  # (e, 12)
         e_idx, a_idx, b_idx = np.nonzero((fr[:, :, None] >= 0) & (fr[:, None, :] >= 0))
@@ -433,12 +616,23 @@ class Scene:
         # full 6x6 blocks of every node (inertia of point masses / lumped mass): inside the beam blocks already
         node_all = g2f.reshape(n_nodes, 6)
         m_idx, g_idx, h_idx = np.nonzero((node_all[:, :, None] >= 0) & (node_all[:, None, :] >= 0))
-        rows = np.concatenate([fr[e_idx, a_idx], node_rot[n_idx, c_idx], node_all[m_idx, g_idx]])
-        cols = np.concatenate([fr[e_idx, b_idx], node_rot[n_idx, d_idx], node_all[m_idx, h_idx]])
+        rows = [fr[e_idx, a_idx], node_rot[n_idx, c_idx], node_all[m_idx, g_idx]]
+        cols = [fr[e_idx, b_idx], node_rot[n_idx, d_idx], node_all[m_idx, h_idx]]
+        solid_dofs, solid_entries = [], []
+        for g in solids:  # after the beam and node entries, so that their slots keep their places
+            sd = (6 * g.nodes.array[:, :, None] + np.arange(3)[None, None, :]).reshape(g.count, -1)
+            sf = g2f[sd]
+            s_e, s_a, s_b = np.nonzero((sf[:, :, None] >= 0) & (sf[:, None, :] >= 0))
+            solid_dofs.append(sd)
+            solid_entries.append((s_e * sd.shape[1] + s_a) * sd.shape[1] + s_b)
+            rows.append(sf[s_e, s_a])
+            cols.append(sf[s_e, s_b])
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
         with jax.ensure_compile_time_eval():  # topology is static, even when build() runs under jit
             pattern, slots = SparsityPattern.from_entries(rows, cols, int(free.size))
             pattern_rows, pattern_cols = np.asarray(pattern.rows), np.asarray(pattern.cols)
         slots = np.asarray(slots)
+        offsets = np.cumsum([entries.size + n_idx.size + m_idx.size] + [e.size for e in solid_entries])
         return DofMap(
             n_nodes=n_nodes,
             free=StaticArray(free),
@@ -452,5 +646,53 @@ class Scene:
             node_slots=StaticArray(slots[entries.size + n_idx.size :]),
             pattern_rows=StaticArray(pattern_rows),
             pattern_cols=StaticArray(pattern_cols),
+            point=StaticArray(point),
+            solid_dofs=tuple(StaticArray(d) for d in solid_dofs),
+            solid_entries=tuple(StaticArray(e) for e in solid_entries),
+            solid_slots=tuple(StaticArray(slots[a:b]) for a, b in zip(offsets[:-1], offsets[1:])),
         )
 
+
+
+def _check_material(name: str, e0: int, concrete: dict) -> None:
+    """ValueError naming the first element of a block whose (concrete) material constants are out of range."""
+    checks = {
+        "E": (lambda v: v > 0, "finite and > 0"),
+        "nu": (lambda v: (v > -1.0) & (v < 0.5), "in (-1, 0.5) (0.5 is incompressible: not representable)"),
+        "density": (lambda v: v >= 0, "finite and >= 0"),
+    }
+    for field, (ok, need) in checks.items():
+        c = concrete[field]
+        if c is None:
+            continue
+        good = np.broadcast_to(np.isfinite(c) & ok(c), np.shape(c))
+        if not np.all(good):
+            k = int(np.argmin(good.reshape(-1))) if np.ndim(c) else 0
+            value = np.reshape(c, -1)[k]
+            raise ValueError(f"{name} element {e0 + k}: material constant {field} = {value} must be {need}")
+
+
+def _check_solid_shapes(element: AbstractSolid, Xe: np.ndarray, conn: np.ndarray) -> None:
+    """ValueError naming the first degenerate (|det J| ~ 0) or inverted (det J changes sign) element.
+
+    ``det J`` is evaluated at the stiffness quadrature points and at the nodes; one sign throughout the element
+    (either: the elements use ``|det J|``, so both node handednesses work) and ``|det J|`` above ``1e-10 d^3``
+    (``d`` the element's largest node distance from its centroid, relative to the natural element's) are required.
+    """
+    name = type(element).__name__
+    with jax.ensure_compile_time_eval():
+        dN_nodes = np.asarray(jax.vmap(element.shape_derivatives)(jnp.asarray(element.nodes_natural)))
+    dN = np.concatenate([element.stiffness_rule.dN, dN_nodes])  # (p, n, 3)
+    J = np.einsum("eai,paj->epij", Xe, dN)
+    det = np.linalg.det(J)  # (e, p)
+    nat = element.nodes_natural
+    d_nat = np.max(np.linalg.norm(nat - nat.mean(axis=0), axis=1))
+    d = np.max(np.linalg.norm(Xe - Xe.mean(axis=1, keepdims=True), axis=2), axis=1) / d_nat  # (e,)
+    tiny = np.min(np.abs(det), axis=1) <= 1e-10 * d**3
+    mixed = (np.min(det, axis=1) < 0) & (np.max(det, axis=1) > 0)
+    for e in np.nonzero(tiny | mixed)[0]:
+        what = "inverted or tangled (det J changes sign inside it)" if mixed[e] else "degenerate (det J nearly zero)"
+        raise ValueError(
+            f"{name} element {e} (nodes {conn[e].tolist()}) is {what}: det J from {det[e].min():.3g} to"
+            f" {det[e].max():.3g}; check the node order (VTK) and the coordinates"
+        )

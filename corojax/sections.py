@@ -5,8 +5,8 @@ created, z = x cross y. ``Iy`` is the second moment of area about local y (it re
 x-z plane, i.e. deflection along z), ``Iz`` about local z (deflection along y, i.e. along "up").
 Units are whatever consistent system the user chooses (e.g. N, m, kg).
 
-:class:`SolidMaterial` holds the isotropic linear elastic constants of the co-rotated solid elements
-(:mod:`corojax.elements.tetra`, :mod:`corojax.elements.hexa`).
+:class:`Material` holds the isotropic linear elastic constants of the co-rotated solid elements
+(:mod:`corojax.elements.tetra`, :mod:`corojax.elements.hexa`); ``SolidMaterial`` is the same class (its first name).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-__all__ = ["BeamSection", "SolidMaterial", "rectangle_torsion_constant"]
+__all__ = ["BeamSection", "Material", "SolidMaterial", "rectangle_torsion_constant"]
 
 Scalar = Float[Array, ""]
 
@@ -128,7 +128,7 @@ class BeamSection(eqx.Module):
         )
 
 
-class SolidMaterial(eqx.Module):
+class Material(eqx.Module):
     """Isotropic linear elastic material of a solid element (scalars, or arrays of one value per element).
 
     Small strain in the co-rotated frame: ``sigma = lambda tr(eps) I + 2 mu eps``. Voigt order of
@@ -136,7 +136,7 @@ class SolidMaterial(eqx.Module):
 
     **Fields:**
     - ``E``: Young's modulus [force/length^2].
-    - ``nu``: Poisson's ratio, ``-1 < nu < 1/2`` (not checked: values may be traced).
+    - ``nu``: Poisson's ratio, ``-1 < nu < 1/2`` (checked by ``Scene.build`` when concrete; values may be traced).
     - ``density``: mass density [mass/length^3] (0 is allowed for statics).
     """
 
@@ -166,3 +166,7 @@ class SolidMaterial(eqx.Module):
         zeros = jnp.zeros((3, 3), dtype=lam.dtype)
         shear = mu * jnp.eye(3, dtype=lam.dtype)
         return jnp.block([[normal, zeros], [zeros, shear]])
+
+
+SolidMaterial = Material
+"""Former name of :class:`Material` (kept: the element kernels and their tests use it)."""

@@ -3,6 +3,12 @@
 Passed to the solvers as ``tangent=...``, like diffrax passes solvers. The Newton equilibrium does not depend on
 the choice (the residual is always the element force of eq. 7); only the convergence rate does. Gradients by
 implicit differentiation always use the exact (autodiff) derivative of the residual.
+
+Every strategy has a beam path (``beam``) and a solid path (``solid``, any element of
+:mod:`corojax.elements.tetra` / :mod:`corojax.elements.hexa`): the CRF strategies use Chrono's stiffness-warping
+tangent ``R K0 R^T`` for solids (symmetric, omits ``dR/dx``), :class:`AutodiffTangent` the exact ``jax.jacfwd``
+of the solid's co-rotated force (equal to the hand-derived
+:meth:`~corojax.elements.solid.AbstractSolid.consistent_tangent`, ``tests/test_solid_scene.py``).
 """
 
 from __future__ import annotations
@@ -13,13 +19,15 @@ import equinox as eqx
 from jaxtyping import Array, Float
 
 from .elements import beam
-from .sections import BeamSection
+from .elements.solid import AbstractSolid
+from .sections import BeamSection, Material
 
 __all__ = ["AbstractTangent", "CRFTangent", "SymmetricCRFTangent", "AutodiffTangent"]
 
 
 class AbstractTangent(eqx.Module):
-    """Interface: ``beam(x (2,3), q (2,4), ref, section) -> (12, 12)`` element tangent in ``(dx, dphi)``."""
+    """Interface: ``beam(x (2,3), q (2,4), ref, section) -> (12, 12)`` element tangent in ``(dx, dphi)``;
+    ``solid(element, x (n,3), X0 (n,3), material) -> (3n, 3n)`` solid element tangent in ``dx``."""
 
     symmetric: eqx.AbstractVar[bool]
 
@@ -27,6 +35,12 @@ class AbstractTangent(eqx.Module):
     def beam(
         self, x: Float[Array, "2 3"], q: Float[Array, "2 4"], ref: beam.BeamReference, section: BeamSection
     ) -> Float[Array, "12 12"]:
+        raise NotImplementedError
+
+    @abc.abstractmethod
+    def solid(
+        self, element: AbstractSolid, x: Float[Array, "n 3"], X0: Float[Array, "n 3"], material: Material
+    ) -> Float[Array, "3*n 3*n"]:
         raise NotImplementedError
 
 
@@ -43,6 +57,10 @@ class CRFTangent(AbstractTangent):
     def beam(self, x, q, ref, section):
         return beam.crf_tangent(x, q, ref, section, geometric_H=self.geometric_H)
 
+    def solid(self, element, x, X0, material):
+        """Stiffness warping ``R K0 R^T`` (Chrono's)."""
+        return element.warped_tangent(x, X0, material)
+
 
 class SymmetricCRFTangent(AbstractTangent):
     """Symmetrized CRF tangent (white paper, after eq. 9): exactly symmetric, slightly inexact."""
@@ -52,6 +70,10 @@ class SymmetricCRFTangent(AbstractTangent):
     def beam(self, x, q, ref, section):
         return beam.symmetric_crf_tangent(x, q, ref, section)
 
+    def solid(self, element, x, X0, material):
+        """Stiffness warping ``R K0 R^T`` (Chrono's; symmetric)."""
+        return element.warped_tangent(x, X0, material)
+
 
 class AutodiffTangent(AbstractTangent):
     """``jax.jacfwd`` of the element force: the exact derivative of the residual (quadratic Newton)."""
@@ -60,3 +82,7 @@ class AutodiffTangent(AbstractTangent):
 
     def beam(self, x, q, ref, section):
         return beam.autodiff_tangent(x, q, ref, section)
+
+    def solid(self, element, x, X0, material):
+        """``jax.jacfwd`` of the co-rotated force (includes ``dR/dx``)."""
+        return element.autodiff_tangent(x, X0, material)

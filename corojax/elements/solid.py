@@ -4,7 +4,7 @@ Pure functions of ONE element with point nodes (3 translational dofs each); batc
 :mod:`corojax.assembly`. Every element family is a final ``equinox.Module`` without fields (``Tetra4()``,
 ``Hexa20()``, ...) whose class holds constant NumPy tables (shape functions and their natural derivatives at the
 Gauss points); its methods take the rest positions ``X0`` ``(n, 3)``, the current positions ``x`` ``(n, 3)`` and a
-:class:`~corojax.sections.SolidMaterial`. Element vectors are node-major, ``(x_0, y_0, z_0, x_1, ...)`` (3n,),
+:class:`~corojax.sections.Material`. Element vectors are node-major, ``(x_0, y_0, z_0, x_1, ...)`` (3n,),
 in global axes.
 
 **Rest stiffness** ``K0 = sum_g w_g |det J_g| B_g^T D B_g`` (textbook; none of Chrono's Tetra10 1/4 factor or
@@ -66,7 +66,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import rotations as rot
-from ..sections import SolidMaterial
+from ..sections import Material
 
 __all__ = [
     "AbstractSolid",
@@ -222,7 +222,7 @@ class AbstractSolid(eqx.Module):
 
     - ``x``: current node positions ``(n, 3)``, global axes [length].
     - ``X0``: rest node positions ``(n, 3)``, global axes [length].
-    - ``material``: a :class:`~corojax.sections.SolidMaterial` with scalar fields.
+    - ``material``: a :class:`~corojax.sections.Material` with scalar fields.
 
     All methods are pure ``jax.numpy`` functions of one element (jit-, vmap- and autodiff-safe, differentiable
     with respect to ``x``, ``X0`` and the material) and keep the dtype of the positions; the material must have
@@ -265,7 +265,7 @@ class AbstractSolid(eqx.Module):
         self._check(X0)
         return jnp.sum(self._gradients(X0, self.mass_rule)[1])
 
-    def stiffness(self, X0: Nodes, material: SolidMaterial) -> NodeMatrix:
+    def stiffness(self, X0: Nodes, material: Material) -> NodeMatrix:
         """Rest (linear) stiffness ``K0 = sum_g w_g |det J_g| B_g^T D B_g`` (3n, 3n) [force/length]."""
         self._check(X0)
         grads, wdet = self._gradients(X0, self.stiffness_rule)
@@ -319,7 +319,7 @@ class AbstractSolid(eqx.Module):
         grads, wdet, _, sigma = self._local_stress(u, X0, material)
         return jnp.einsum("g,gij,gaj->ai", wdet, sigma, grads)
 
-    def internal_force(self, x: Nodes, X0: Nodes, material: SolidMaterial) -> NodeVector:
+    def internal_force(self, x: Nodes, X0: Nodes, material: Material) -> NodeVector:
         """Co-rotated internal force ``f = (I (x) R) K0 u`` (3n,), global axes [force].
 
         Equilibrium is ``f(x) = f_ext``; ``f = K0 (x - X0)`` to first order at rest.
@@ -328,17 +328,17 @@ class AbstractSolid(eqx.Module):
         g = self._local_force(u, X0, material)
         return (g @ R.T).reshape(-1)
 
-    def strain_energy(self, x: Nodes, X0: Nodes, material: SolidMaterial) -> Scalar:
+    def strain_energy(self, x: Nodes, X0: Nodes, material: Material) -> Scalar:
         """Strain energy ``0.5 u^T K0 u`` of the local displacements [force * length]."""
         u = self._corotate(x, X0)[4]
         _, wdet, eps, sigma = self._local_stress(u, X0, material)
         return 0.5 * jnp.einsum("g,gij,gij->", wdet, sigma, eps)
 
-    def energy_gradient(self, x: Nodes, X0: Nodes, material: SolidMaterial) -> NodeVector:
+    def energy_gradient(self, x: Nodes, X0: Nodes, material: Material) -> NodeVector:
         """``jax.grad`` of :meth:`strain_energy` with respect to ``x`` (3n,)."""
         return jax.grad(self.strain_energy)(x, X0, material).reshape(-1)
 
-    def strain_stress(self, x: Nodes, X0: Nodes, material: SolidMaterial) -> tuple[Matrix3, Matrix3]:
+    def strain_stress(self, x: Nodes, X0: Nodes, material: Material) -> tuple[Matrix3, Matrix3]:
         """Small strain and stress of the co-rotated displacement at the centroid, rotated to global axes.
 
         **Returns:** ``(R eps R^T, R sigma R^T)``, each (3, 3) (tensor shears, not engineering) [-], [force/length^2].
@@ -355,14 +355,14 @@ class AbstractSolid(eqx.Module):
     def _warp(self, R, K4):
         return jnp.einsum("ip,apbq,jq->aibj", R, K4, R)
 
-    def warped_tangent(self, x: Nodes, X0: Nodes, material: SolidMaterial) -> NodeMatrix:
+    def warped_tangent(self, x: Nodes, X0: Nodes, material: Material) -> NodeMatrix:
         """Stiffness-warping tangent ``(I (x) R) K0 (I (x) R)^T`` (3n, 3n), as Chrono; omits ``dR/dx``."""
         n = self.n_nodes
         R = self.rotation(x, X0)
         K4 = self.stiffness(X0, material).reshape(n, 3, n, 3)
         return self._warp(R, K4).reshape(3 * n, 3 * n)
 
-    def consistent_tangent(self, x: Nodes, X0: Nodes, material: SolidMaterial) -> NodeMatrix:
+    def consistent_tangent(self, x: Nodes, X0: Nodes, material: Material) -> NodeMatrix:
         """Exact tangent ``df/dx`` (3n, 3n): the warped tangent plus the terms of the rotation's spin.
 
         ``K = K_w + (I (x) R) (K0 S_y - S_g) A`` with ``S_y = [skew(y_a)]``, ``S_g = [skew(g_a)]`` (3n, 3),
@@ -383,7 +383,7 @@ class AbstractSolid(eqx.Module):
         K = self._warp(R, K4) + jnp.einsum("ip,apr,rbj->aibj", R, C, A)
         return K.reshape(3 * n, 3 * n)
 
-    def autodiff_tangent(self, x: Nodes, X0: Nodes, material: SolidMaterial) -> NodeMatrix:
+    def autodiff_tangent(self, x: Nodes, X0: Nodes, material: Material) -> NodeMatrix:
         """``jax.jacfwd`` of :meth:`internal_force` with respect to ``x`` (3n, 3n)."""
         n = self.n_nodes
         return jax.jacfwd(self.internal_force)(x, X0, material).reshape(3 * n, 3 * n)
@@ -397,7 +397,7 @@ class AbstractSolid(eqx.Module):
         N = _cast(self.mass_rule.N, X0)
         return jnp.einsum("g,ga,gb->ab", wdet, N, N), wdet @ N
 
-    def consistent_mass(self, X0: Nodes, material: SolidMaterial) -> NodeMatrix:
+    def consistent_mass(self, X0: Nodes, material: Material) -> NodeMatrix:
         """Consistent mass ``kron(int rho N_a N_b dV, I3)`` (3n, 3n), same dof order as the stiffness [mass]."""
         self._check(X0)
         m, _ = self._scalar_mass(X0)
@@ -412,13 +412,13 @@ class AbstractSolid(eqx.Module):
         d = jnp.diagonal(m)
         return d * (jnp.sum(m) / jnp.sum(d))  # HRZ
 
-    def lumped_mass(self, X0: Nodes, material: SolidMaterial) -> NodeVector:
+    def lumped_mass(self, X0: Nodes, material: Material) -> NodeVector:
         """Diagonal lumped mass (3n,): row sums (linear elements) or HRZ (quadratic), all positive [mass]."""
         self._check(X0)
         return jnp.repeat(material.density * self._lumped_scalar(X0), 3)
 
     def gravity_load(
-        self, X0: Nodes, material: SolidMaterial, g: Float[ArrayLike, "3"], lumped: bool = False
+        self, X0: Nodes, material: Material, g: Float[ArrayLike, "3"], lumped: bool = False
     ) -> NodeVector:
         """Nodal loads of the body force ``rho g`` (3n,) [force].
 
