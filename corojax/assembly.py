@@ -56,7 +56,7 @@ def _solid_state(model: Model, group, x: Positions):
     return x[conn], model.x0[conn]
 
 
-def solid_forces(model: Model, x: Positions) -> tuple[Float[Array, "e 3*n"], ...]:
+def solid_forces(model: Model, x: Positions) -> tuple[Array, ...]:
     """Co-rotated internal forces of every solid group, one ``(e, 3n)`` array per group (world axes)."""
     return tuple(
         jax.vmap(g.element.internal_force)(*_solid_state(model, g, x), g.material) for g in model.solids

@@ -13,7 +13,7 @@ import itertools
 import numpy as np
 from jaxtyping import Float, Int
 
-__all__ = ["box", "cylinder", "CELL_TYPES"]
+__all__ = ["box", "cylinder", "face_weights", "structured_cells", "CELL_TYPES"]
 
 CELL_TYPES = ("hexahedron", "hexahedron20", "tetra", "tetra10")
 
@@ -96,3 +96,77 @@ def cylinder(radius, length, n_radial: int, n_axial: int, cell: str = "hexahedro
     y = v * np.sqrt(1.0 - 0.5 * u**2)
     points = np.stack([radius * x, radius * y, length * coords[:, 2]], axis=1)
     return meshio.Mesh(points, [(cell, cells)])
+
+
+def _face_tables(element) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Faces of an element type: (local node ids on the face, origin, ds, dt) with xi = origin + s ds + t dt."""
+    nat = element.nodes_natural
+    if element.n_nodes in (8, 20):  # hexahedra: xi_k = +-1, (s, t) in [-1, 1]^2
+        faces = []
+        for k in range(3):
+            i, j = [d for d in range(3) if d != k]
+            for c in (-1.0, 1.0):
+                origin = np.zeros(3)
+                origin[k] = c
+                faces.append((np.flatnonzero(np.isclose(nat[:, k], c)), origin, np.eye(3)[i], np.eye(3)[j]))
+        return faces
+    # tetrahedra: (s, t) in the unit triangle
+    e = np.eye(3)
+    L0 = 1.0 - nat.sum(axis=1)
+    return [
+        (np.flatnonzero(np.isclose(nat[:, 0], 0.0)), np.zeros(3), e[1], e[2]),
+        (np.flatnonzero(np.isclose(nat[:, 1], 0.0)), np.zeros(3), e[0], e[2]),
+        (np.flatnonzero(np.isclose(nat[:, 2], 0.0)), np.zeros(3), e[0], e[1]),
+        (np.flatnonzero(np.isclose(L0, 0.0)), e[0], e[1] - e[0], e[2] - e[0]),
+    ]
+
+
+def _face_rule(quad: bool, n: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    t, w = np.polynomial.legendre.leggauss(n)
+    if quad:
+        s, r = np.meshgrid(t, t, indexing="ij")
+        return np.stack([s.ravel(), r.ravel()], axis=1), np.outer(w, w).ravel()
+    t, w = 0.5 * (t + 1.0), 0.5 * w  # collapsed Gauss on the unit triangle
+    a, b = np.meshgrid(t, t, indexing="ij")
+    wa, wb = np.meshgrid(w, w, indexing="ij")
+    return np.stack([a.ravel(), ((1 - a) * b).ravel()], axis=1), (wa * wb * (1 - a)).ravel()
+
+
+def face_weights(mesh, on_surface: np.ndarray) -> Float[np.ndarray, " p"]:
+    """``int N_a dA`` (p,) of every mesh point over the boundary faces whose points all satisfy ``on_surface``
+    ``(p,)`` bool: the consistent nodal loads of a unit uniform traction on that surface (multiply by the
+    traction vector). Boundary faces are the faces of one cell only. Quadratic faces get their negative corner
+    shares (Hexa20, zero for Tetra10), which the consistent load needs."""
+    import jax
+    import jax.numpy as jnp
+
+    from .elements.hexa import Hexa8, Hexa20
+    from .elements.tetra import Tetra4, Tetra10
+
+    types = {"tetra": Tetra4, "tetra10": Tetra10, "hexahedron": Hexa8, "hexahedron20": Hexa20}
+    points = np.asarray(mesh.points, dtype=np.float64)
+    on_surface = np.asarray(on_surface, dtype=bool)
+    faces, counts = [], {}
+    for block in mesh.cells:
+        if block.type not in types:
+            continue
+        element = types[block.type]()
+        cells = np.asarray(block.data)
+        for local, origin, ds, dt in _face_tables(element):
+            pts, wts = _face_rule(len(local) in (4, 8))
+            xi = origin[None] + pts[:, :1] * ds[None] + pts[:, 1:] * dt[None]
+            with jax.ensure_compile_time_eval():
+                N = np.asarray(jax.vmap(element.shape_functions)(jnp.asarray(xi)))
+                dN = np.asarray(jax.vmap(element.shape_derivatives)(jnp.asarray(xi)))
+            for cell in cells:
+                key = tuple(sorted(cell[local].tolist()))
+                counts[key] = counts.get(key, 0) + 1
+                faces.append((key, cell, local, ds, dt, wts, N, dN))
+    out = np.zeros(len(points))
+    for key, cell, local, ds, dt, wts, N, dN in faces:
+        if counts[key] != 1 or not np.all(on_surface[cell[local]]):
+            continue
+        J = np.einsum("ai,gaj->gij", points[cell], dN)
+        area = np.linalg.norm(np.cross(J @ ds, J @ dt), axis=1)
+        np.add.at(out, cell, np.einsum("g,ga->a", wts * area, N))
+    return out

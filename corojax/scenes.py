@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .scene import Scene
-from .sections import BeamSection
+from .sections import BeamSection, Material
 
 __all__ = [
     "cantilever_tip_load",
@@ -22,6 +22,8 @@ __all__ = [
     "cantilever_free_vibration",
     "CANTILEVER_BETA_L",
     "flexible_pendulum",
+    "solid_cantilever",
+    "timoshenko_tip_deflection",
     "CANONICAL",
     "DYNAMIC",
 ]
@@ -200,3 +202,52 @@ DYNAMIC = {
     "flexible-pendulum": (flexible_pendulum, 4.0, 0.005),
     "cantilever-free-vibration": (cantilever_free_vibration, 0.25, 2.5e-4),
 }
+
+
+def solid_cantilever(
+    n: int = 1,
+    *,
+    cell: str = "hexahedron",
+    length=10.0,
+    width=1.0,
+    force=(0.0, 0.0, -1.0e-4),
+    material: Material | None = None,
+    scene: Scene | None = None,
+    origin=(0.0, 0.0, 0.0),
+):
+    """Solid cantilever block ``length x width x width`` along x (``10 n x n x n`` cells of
+    :func:`corojax.meshes.box`, ``cell`` any of its types), every node of the root face clamped, the tip face
+    loaded by a uniform dead traction of resultant ``force`` (consistent nodal loads,
+    :func:`corojax.meshes.face_weights`). Default material ``E = 1e3, nu = 0.3``. The root face's centre is at
+    ``origin``; the block is added to ``scene`` when given (several blocks in one model), else to a new Scene.
+
+    **Returns:** ``(scene, tip_nodes, tip_weights)``: the tip face's node ids and their shares of the face
+    (weights summing to 1: ``sum w_a u_a`` is the face's mean displacement).
+    """
+    from . import meshes
+
+    material = Material(E=1.0e3, nu=0.3) if material is None else material
+    o = np.asarray(origin, dtype=np.float64)
+    mesh = meshes.box(length, width, width, 10 * n, n, n, cell=cell, origin=o + [0.0, -0.5 * width, -0.5 * width])
+    sc = Scene() if scene is None else scene
+    ids = sc.add_mesh(mesh, material=material)
+    x = mesh.points[:, 0] - o[0]
+    for i in np.flatnonzero(np.isclose(x, 0.0)):
+        sc.fix(int(ids[i]))
+    w = meshes.face_weights(mesh, np.isclose(x, length))
+    tip = np.flatnonzero(w != 0.0)
+    share = w[tip] / np.sum(w)
+    f = np.asarray(force, dtype=np.float64)
+    for i, s_i in zip(tip, share):
+        sc.add_load(int(ids[i]), force=s_i * f)
+    return sc, ids[tip], share
+
+
+def timoshenko_tip_deflection(P, length, width, E, nu) -> tuple[float, float]:
+    """Tip deflection of a square cantilever under a tip shear force: ``(Euler-Bernoulli P L^3 / (3 E I),
+    Timoshenko P L^3 / (3 E I) + P L / (k G A))`` with Cowper's ``k = 10 (1 + nu) / (12 + 11 nu)``."""
+    I = width**4 / 12.0
+    G = E / (2.0 * (1.0 + nu))
+    k = 10.0 * (1.0 + nu) / (12.0 + 11.0 * nu)
+    eb = P * length**3 / (3.0 * E * I)
+    return eb, eb + P * length / (k * G * width**2)
