@@ -873,6 +873,9 @@ def simulate(
     """
     if not isinstance(model, Model):
         raise ValueError(f"simulate expects a Model from Scene.build(), got {type(model).__name__}")
+    if model.solids:
+        raise ValueError(f"simulate: solid elements ({', '.join(g.name for g in model.solids)}) have no inertia model in"
+                         " dynamics yet (statics only)")
     t_end, dt = float(t_end), float(dt)
     if not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end must be positive and finite, got {t_end}")
@@ -992,6 +995,9 @@ def modes(model: Model, k: int = 6, *, mass: AbstractMass | None = None, tangent
     thousand dofs). Differentiable with respect to the model's float leaves (distinct eigenvalues)."""
     if not isinstance(model, Model):
         raise ValueError(f"modes expects a Model from Scene.build(), got {type(model).__name__}")
+    if model.solids:
+        raise ValueError(f"modes: solid elements ({', '.join(g.name for g in model.solids)}) have no inertia model in"
+                         " dynamics yet (statics only)")
     n_free = model.dofs.n_free
     if not isinstance(k, int) or not 1 <= k <= n_free:
         raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")

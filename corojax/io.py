@@ -21,6 +21,7 @@ import os
 import tempfile
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -52,13 +53,26 @@ def _von_mises(s: Float[Array, "e 3 3"]) -> Float[Array, " e"]:
     return jnp.sqrt(1.5 * jnp.sum(dev * dev, axis=(1, 2)))
 
 
+@eqx.filter_jit
+def _fields(model: Model, x, q):
+    """Rotation vectors (n, 3) and per solid group (strain (e, 6), stress (e, 6), von Mises (e,)), one compile."""
+    groups = []
+    for g in model.solids:
+        conn = g.nodes.array
+        eps, sig = jax.vmap(g.element.strain_stress)(x[conn], model.x0[conn], g.material)
+        groups.append((_voigt(eps), _voigt(sig), _von_mises(sig)))
+    dq = jax.vmap(lambda a, b: rot.quat_mul(a, rot.quat_conj(b)))(q, model.q0)
+    return jax.vmap(rot.quat_log)(dq), groups
+
+
 def to_meshio(model: Model, x: Float[Array, "nodes 3"] | None = None, q: Float[Array, "nodes 4"] | None = None):
     """A ``meshio.Mesh`` of the model at state ``(x, q)`` (default: the reference state): points at the reference
     positions ``x0``, the fields of the module docstring."""
     import meshio
 
-    x = model.x0 if x is None else x
-    q = model.q0 if q is None else q
+    x = model.x0 if x is None else jnp.asarray(x, model.dtype)
+    q = model.q0 if q is None else jnp.asarray(q, model.dtype)
+    rotation, groups = _fields(model, x, q)
     cells, strain, stress, mises = [], [], [], []
     if model.beams is not None:
         k = model.beams.count
@@ -66,15 +80,11 @@ def to_meshio(model: Model, x: Float[Array, "nodes 3"] | None = None, q: Float[A
         strain.append(np.zeros((k, 6)))
         stress.append(np.zeros((k, 6)))
         mises.append(np.zeros(k))
-    for g in model.solids:
-        conn = g.nodes.array
-        eps, sig = jax.vmap(g.element.strain_stress)(x[conn], model.x0[conn], g.material)
-        cells.append((CELL_NAMES[g.name], conn))
-        strain.append(np.asarray(_voigt(eps)))
-        stress.append(np.asarray(_voigt(sig)))
-        mises.append(np.asarray(_von_mises(sig)))
-    dq = jax.vmap(lambda a, b: rot.quat_mul(a, rot.quat_conj(b)))(q, model.q0)
-    rotation = jax.vmap(rot.quat_log)(dq)
+    for g, (eps, sig, vm) in zip(model.solids, groups):
+        cells.append((CELL_NAMES[g.name], g.nodes.array))
+        strain.append(np.asarray(eps))
+        stress.append(np.asarray(sig))
+        mises.append(np.asarray(vm))
     return meshio.Mesh(
         np.asarray(model.x0, dtype=np.float64),
         cells,

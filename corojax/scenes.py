@@ -214,9 +214,10 @@ def solid_cantilever(
     material: Material | None = None,
     scene: Scene | None = None,
     origin=(0.0, 0.0, 0.0),
+    axial: int | None = None,
 ):
     """Solid cantilever block ``length x width x width`` along x (``10 n x n x n`` cells of
-    :func:`corojax.meshes.box`, ``cell`` any of its types), every node of the root face clamped, the tip face
+    :func:`corojax.meshes.box`, ``cell`` any of its types; ``axial`` cells along x instead of ``10 n``), every node of the root face clamped, the tip face
     loaded by a uniform dead traction of resultant ``force`` (consistent nodal loads,
     :func:`corojax.meshes.face_weights`). Default material ``E = 1e3, nu = 0.3``. The root face's centre is at
     ``origin``; the block is added to ``scene`` when given (several blocks in one model), else to a new Scene.
@@ -228,7 +229,7 @@ def solid_cantilever(
 
     material = Material(E=1.0e3, nu=0.3) if material is None else material
     o = np.asarray(origin, dtype=np.float64)
-    mesh = meshes.box(length, width, width, 10 * n, n, n, cell=cell, origin=o + [0.0, -0.5 * width, -0.5 * width])
+    mesh = meshes.box(length, width, width, 10 * n if axial is None else axial, n, n, cell=cell, origin=o + [0.0, -0.5 * width, -0.5 * width])
     sc = Scene() if scene is None else scene
     ids = sc.add_mesh(mesh, material=material)
     x = mesh.points[:, 0] - o[0]

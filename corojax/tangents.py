@@ -8,7 +8,8 @@ Every strategy has a beam path (``beam``) and a solid path (``solid``, any eleme
 :mod:`corojax.elements.tetra` / :mod:`corojax.elements.hexa`): the CRF strategies use Chrono's stiffness-warping
 tangent ``R K0 R^T`` for solids (symmetric, omits ``dR/dx``), :class:`AutodiffTangent` the exact ``jax.jacfwd``
 of the solid's co-rotated force (equal to the hand-derived
-:meth:`~corojax.elements.solid.AbstractSolid.consistent_tangent`, ``tests/test_solid_scene.py``).
+:meth:`~corojax.elements.solid.AbstractSolid.consistent_tangent` to round-off: ``tests/_solid_checks.py`` per
+element, ``tests/test_solid_scene.py`` on a twisted block).
 """
 
 from __future__ import annotations
