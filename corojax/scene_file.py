@@ -365,6 +365,8 @@ def _concrete(v: Any, what: str) -> np.ndarray:
 
 def dumps(scene, analysis: dict | None = None) -> str:
     """The TOML text of ``scene`` (exact state: explicit nodes, connectivity blocks, raw section constants)."""
+    if scene.n_solids() or any(scene._block_point):
+        raise ValueError("to_toml: scene files hold beams and rotational nodes; solids and point nodes are not written yet")
     lines: list[str] = []
     analysis = dict(analysis or {})
     if "title" in analysis:
