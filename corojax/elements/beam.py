@@ -110,10 +110,118 @@ def apply_increment(x: Positions, q: Quaternions, du: Vector12) -> tuple[Positio
     return x_new, q_new
 
 
-def _unit(v: Float[Array, "3"]) -> Float[Array, "3"]:
-    n2 = jnp.dot(v, v)
+# ---- scalar-form floating frame --------------------------------------------------------------------------------
+# Batched over 1e5 elements with vmap, arrays whose minor axis has 3 or 4 entries (vectors, quaternions, 3x3
+# blocks) make XLA:CPU emit unvectorized loops with index arithmetic per entry; its batched dots and size-3
+# reductions are slower still. The frame is therefore computed on tuples of scalars, each one a contiguous
+# (n_elements,) array once batched (measured 3x faster than the array form): 3-vectors are 3-tuples, 3x3 matrices
+# tuples of rows. Python 0.0 / 1.0 entries are skipped at trace time. (The whole kernel is not written this way:
+# XLA then duplicates the shared scalar subexpressions into every output's fusion, 12 copies for the force, and
+# the tangent took 22 s to compile; jax.lax.optimization_barrier does not stop it, XLA:CPU removes barriers
+# before fusion.)
+
+
+def _is_const(a, value: float) -> bool:
+    return isinstance(a, (int, float)) and a == value
+
+
+def _mul(a, b):
+    if _is_const(a, 0.0) or _is_const(b, 0.0):
+        return 0.0
+    if _is_const(a, 1.0):
+        return b
+    if _is_const(b, 1.0):
+        return a
+    return a * b
+
+
+def _sum(*terms):
+    terms = [t for t in terms if not _is_const(t, 0.0)]
+    if not terms:
+        return 0.0
+    out = terms[0]
+    for t in terms[1:]:
+        out = out + t
+    return out
+
+
+def _neg(a):
+    return 0.0 if _is_const(a, 0.0) else -a
+
+
+def _add(u, v):
+    return tuple(_sum(a, b) for a, b in zip(u, v))
+
+
+def _scale(s, u):
+    return tuple(_mul(s, a) for a in u)
+
+
+def _dot(u, v):
+    return _sum(*(_mul(a, b) for a, b in zip(u, v)))
+
+
+def _cross(u, v):
+    return (
+        _sum(_mul(u[1], v[2]), _neg(_mul(u[2], v[1]))),
+        _sum(_mul(u[2], v[0]), _neg(_mul(u[0], v[2]))),
+        _sum(_mul(u[0], v[1]), _neg(_mul(u[1], v[0]))),
+    )
+
+
+def _mtm(A, B):
+    """``A^T B`` (rows)."""
+    return tuple(tuple(_sum(*(_mul(A[k][i], B[k][j]) for k in range(3))) for j in range(3)) for i in range(3))
+
+
+def _quat_mul(p, q):
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    )
+
+
+def _quat_matrix(q):
+    """Rows of ``R(q)`` for a unit quaternion (as :func:`corojax.rotations.quat_to_matrix`)."""
+    w, x, y, z = q
+    xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+    return (
+        (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)),
+        (2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)),
+        (2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)),
+    )
+
+
+def _unit3(v):
+    n2 = _dot(v, v)
     n2_safe = jnp.where(n2 > 0.0, n2, jnp.ones_like(n2))
-    return v / jnp.sqrt(n2_safe)
+    inv = 1.0 / jnp.sqrt(n2_safe)
+    return _scale(inv, v)
+
+
+class _Frame(eqx.Module):
+    """Scalar-form floating frame: rows of ``R_F`` (columns e1, e2, e3), chord length, carried quaternions."""
+
+    rows: tuple
+    length: Float[Array, ""]
+    carried: tuple  # two 4-tuples
+
+
+def _frame(x: Positions, q: Quaternions, ref: BeamReference) -> _Frame:
+    chord = tuple(x[1, i] - x[0, i] for i in range(3))
+    length = jnp.sqrt(_dot(chord, chord))
+    e1 = _scale(1.0 / length, chord)
+    carried = tuple(_quat_mul(tuple(q[n, i] for i in range(4)), tuple(ref.q_offset[n, i] for i in range(4)))
+                    for n in range(2))
+    # y axes of the carried rest frames, R(q) e_y (second columns), averaged
+    ybar = _add(*(tuple(_quat_matrix(c)[i][1] for i in range(3)) for c in carried))
+    e3 = _unit3(_cross(e1, ybar))
+    e2 = _cross(e3, e1)
+    return _Frame(rows=tuple((e1[i], e2[i], e3[i]) for i in range(3)), length=length, carried=carried)
 
 
 def floating_frame(x: Positions, q: Quaternions, ref: BeamReference):
@@ -122,33 +230,41 @@ def floating_frame(x: Positions, q: Quaternions, ref: BeamReference):
     **Returns:** ``(R_F, x_F, L, q_carried)``: the frame ``(3, 3)`` (columns e1, e2, e3, F to global), its origin
     (chord midpoint), the current chord length, and the element rest frames carried by the nodes ``(2, 4)``.
     """
-    chord = x[1] - x[0]
-    length = jnp.linalg.norm(chord)
-    e1 = chord / length
-    q_carried = jax.vmap(rot.quat_mul)(q, ref.q_offset)
-    e_y = jnp.zeros_like(chord).at[1].set(1.0)
-    y_nodes = jax.vmap(rot.quat_rotate, in_axes=(0, None))(q_carried, e_y)
-    ybar = y_nodes[0] + y_nodes[1]
-    e3 = _unit(jnp.cross(e1, ybar))
-    e2 = jnp.cross(e3, e1)
-    frame = jnp.stack([e1, e2, e3], axis=1)
-    return frame, 0.5 * (x[0] + x[1]), length, q_carried
+    f = _frame(x, q, ref)
+    R_F = jnp.stack([jnp.stack(row) for row in f.rows])
+    q_carried = jnp.stack([jnp.stack(c) for c in f.carried])
+    return R_F, 0.5 * (x[0] + x[1]), f.length, q_carried
+
+
+def _local_rotation(frame_rows, q_carried) -> tuple:
+    """``theta = log(R_F^T R(q_carried))`` (3-tuple, F axes).
+
+    The quaternion of ``M = R_F^T R(q)`` is taken on the trace branch, unnormalized: ``(1 + tr M, M21 - M12,
+    M02 - M20, M10 - M01) = 4 w (w, x, y, z)``, and ``quat_log`` only needs its direction. This is exact for every
+    angle below pi (``1 + tr M = 4 cos^2(angle / 2)``) and avoids the frame's quaternion (Shepperd's branch
+    selection); a beam's local rotations stay far below pi wherever its frame is defined.
+    """
+    M = _mtm(frame_rows, _quat_matrix(q_carried))
+    q_rel = jnp.stack([1.0 + M[0][0] + M[1][1] + M[2][2], M[2][1] - M[1][2], M[0][2] - M[2][0], M[1][0] - M[0][1]])
+    theta = rot.quat_log(q_rel)
+    return (theta[0], theta[1], theta[2])
+
+
+def _local_deformation(f: _Frame, ref: BeamReference) -> tuple:
+    """``(axial elongation L - L0, theta_A, theta_B)``: the local deformations not identically zero.
+
+    ``u_i = R_F^T (x_i - x_F) - u0_i``: e1 is the chord direction and e2, e3 are orthogonal to it, so the
+    transverse components vanish identically and the axial ones are ``-+(L - L0) / 2``.
+    """
+    return f.length - ref.length, _local_rotation(f.rows, f.carried[0]), _local_rotation(f.rows, f.carried[1])
 
 
 def local_deformation(x: Positions, q: Quaternions, ref: BeamReference) -> Vector12:
     """Local deformations ``d = (u_A, theta_A, u_B, theta_B)`` in floating-frame axes (12,)."""
-    frame, origin, _, q_carried = floating_frame(x, q, ref)
-    return _local_deformation(x, frame, origin, q_carried, ref)
-
-
-def _local_deformation(x, frame, origin, q_carried, ref):
-    half = 0.5 * ref.length
+    elongation, theta_a, theta_b = _local_deformation(_frame(x, q, ref), ref)
+    half = 0.5 * elongation
     zero = jnp.zeros_like(half)
-    u_rest = jnp.stack([jnp.stack([-half, zero, zero]), jnp.stack([half, zero, zero])])
-    u = (x - origin[None, :]) @ frame - u_rest
-    q_frame_conj = rot.quat_conj(rot.matrix_to_quat(frame))
-    theta = jax.vmap(lambda qc: rot.quat_log(rot.quat_mul(q_frame_conj, qc)))(q_carried)
-    return jnp.concatenate([u[0], theta[0], u[1], theta[1]])
+    return jnp.stack([-half, zero, zero, *theta_a, half, zero, zero, *theta_b])
 
 
 def _basis(entries: dict) -> np.ndarray:
@@ -208,6 +324,39 @@ def strain_energy(x: Positions, q: Quaternions, ref: BeamReference, section: Bea
     return 0.5 * d @ local_stiffness(ref, section) @ d
 
 
+# ---- structured forms of eqs. (3)-(9) ---------------------------------------------------------------------
+# The white paper writes the force and the tangent with dense 12x12 matrices; their structure makes most of that
+# work zero: K_local has rank 6, R_alpha and H are block diagonal, P = I - S G is a rank-3 update with a sparse G.
+# Below, a 12-vector is handled as four 3-blocks, P^T, H^T and R_alpha act on the rows of a (k, 12) array, and
+# the 12x12 tangent is a sum of a few outer products of 12-vectors. Batched over 1e5 elements every 12x12
+# intermediate would be a 115 MB array. tests/test_beam_structured.py compares them with the dense formulas.
+
+# K_local = W^T diag(c) W (rank 6, rest length L0): axial, torsion, and per bending plane the symmetric and
+# antisymmetric end-rotation modes (EI/L0 [[4, 2], [2, 4]] = 3 EI/L0 s s^T + EI/L0 a a^T on the end rotations
+# relative to the chord, phi_i = theta_i + sign (v_A - v_B) / L0). W = _W_UNIT + _W_INV_L0 / L0.
+_W_UNIT = np.zeros((6, 12))
+_W_INV_L0 = np.zeros((6, 12))
+_W_UNIT[0, [0, 6]] = -1.0, 1.0  # EA / L0:      u_B - u_A
+_W_UNIT[1, [3, 9]] = -1.0, 1.0  # GJ / L0:      twist
+_W_UNIT[2, [5, 11]] = 1.0, 1.0  # 3 EIz / L0:   theta_zA + theta_zB + 2 (v_A - v_B) / L0
+_W_INV_L0[2, [1, 7]] = 2.0, -2.0
+_W_UNIT[3, [5, 11]] = 1.0, -1.0  # EIz / L0:    theta_zA - theta_zB
+_W_UNIT[4, [4, 10]] = 1.0, 1.0  # 3 EIy / L0:   theta_yA + theta_yB - 2 (w_A - w_B) / L0
+_W_INV_L0[4, [2, 8]] = -2.0, 2.0
+_W_UNIT[5, [4, 10]] = 1.0, -1.0  # EIy / L0:    theta_yA - theta_yB
+
+
+def _modes(ref: BeamReference, section: BeamSection):
+    """``(W (6, 12), c (6,))`` with ``K_local = W^T diag(c) W`` (:func:`local_stiffness`)."""
+    L0 = ref.length
+    dtype = L0.dtype
+    W = jnp.asarray(_W_UNIT, dtype) + jnp.asarray(_W_INV_L0, dtype) / L0
+    EIz = section.E * section.Iz
+    EIy = section.E * section.Iy
+    c = jnp.stack([section.E * section.A, section.G * section.J, 3.0 * EIz, EIz, 3.0 * EIy, EIy]) / L0
+    return W, c
+
+
 # Spin-fitter G of eq. (5) = _G_HALF + _G_INV_L / L (3 x 12), in floating-frame axes.
 _G_HALF = np.zeros((3, 12))
 _G_HALF[0, 3] = _G_HALF[0, 9] = 0.5
@@ -216,51 +365,93 @@ _G_INV_L[1, 2], _G_INV_L[1, 8] = 1.0, -1.0
 _G_INV_L[2, 1], _G_INV_L[2, 7] = -1.0, 1.0
 
 
-class _CRQuantities(eqx.Module):
+def _apply(R: Float[Array, "3 3"], v: Float[Array, "k 3"]) -> Float[Array, "k 3"]:
+    """``R v`` for each row ``v``, written out: under ``vmap`` XLA's batched dot and its reductions over axes of
+    size 3 are several times slower than these elementwise products."""
+    return jnp.stack([R[i, 0] * v[:, 0] + R[i, 1] * v[:, 1] + R[i, 2] * v[:, 2] for i in range(3)], axis=-1)
+
+
+def _blocks(y: Float[Array, "k 12"]):
+    return y[:, 0:3], y[:, 3:6], y[:, 6:9], y[:, 9:12]
+
+
+class _Kinematics(eqx.Module):
+    """Floating-frame data of one element: frame, length, local deformations, ``R_i^T R_F``, ``Lambda(theta_i)``."""
+
     frame: Float[Array, "3 3"]
-    node_rotations: Float[Array, "2 3 3"]
-    theta: Float[Array, "2 3"]
-    f_local: Vector12  # K_local d
-    K_local: Matrix12
-    P: Matrix12
-    G: Float[Array, "3 12"]
-    H: Matrix12
-    R_alpha: Matrix12
+    length: Float[Array, ""]
+    d: Vector12
+    rot_a: Float[Array, "3 3"]  # R_A^T R_F
+    rot_b: Float[Array, "3 3"]  # R_B^T R_F
+    lam_a: Float[Array, "3 3"]  # Lambda(theta_A)
+    lam_b: Float[Array, "3 3"]
+
+    def p_transpose(self, y: Float[Array, "k 12"]) -> Float[Array, "k 12"]:
+        """``P^T y = y - G^T (S^T y)`` for each row (eqs. 4-5, current length ``L``), without forming ``P``."""
+        a, b, c, d = _blocks(y)
+        L = self.length
+        # s = S^T y = x_A x (a - c) + b + d with x_A = (-L/2, 0, 0)
+        s0 = b[:, 0] + d[:, 0]
+        s1 = 0.5 * L * (a[:, 2] - c[:, 2]) + b[:, 1] + d[:, 1]
+        s2 = -0.5 * L * (a[:, 1] - c[:, 1]) + b[:, 2] + d[:, 2]
+        # G^T s: translational blocks +-(0, -s2, s1) / L, rotational blocks (s0 / 2, 0, 0)
+        zero = jnp.zeros_like(s0)
+        g_t = jnp.stack([zero, -s2 / L, s1 / L], axis=-1)
+        g_r = jnp.stack([0.5 * s0, zero, zero], axis=-1)
+        return jnp.concatenate([a - g_t, b - g_r, c + g_t, d - g_r], axis=-1)
+
+    def h_transpose(self, y: Float[Array, "k 12"]) -> Float[Array, "k 12"]:
+        """``H^T y`` for each row (eq. 3): ``Lambda^T`` on the rotational blocks."""
+        a, b, c, d = _blocks(y)
+        return jnp.concatenate([a, _apply(self.lam_a.T, b), c, _apply(self.lam_b.T, d)], axis=-1)
+
+    def rotate(self, y: Float[Array, "k 12"]) -> Float[Array, "k 12"]:
+        """``R_alpha y`` for each row (eq. 6): F to global axes for the forces, F to node axes for the moments."""
+        a, b, c, d = _blocks(y)
+        F = self.frame
+        return jnp.concatenate([_apply(F, a), _apply(self.rot_a, b), _apply(F, c), _apply(self.rot_b, d)], axis=-1)
+
+    def g(self) -> Float[Array, "3 12"]:
+        """``G`` of eq. (5) at the current length."""
+        dtype = self.length.dtype
+        return jnp.asarray(_G_HALF, dtype) + jnp.asarray(_G_INV_L, dtype) / self.length
 
 
-def _blockdiag(blocks):
-    n = len(blocks)
-    rows = []
-    for i, b in enumerate(blocks):
-        z = jnp.zeros_like(b)
-        rows.append(jnp.concatenate([b if j == i else z for j in range(n)], axis=1))
-    return jnp.concatenate(rows, axis=0)
-
-
-def _cr_quantities(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> _CRQuantities:
-    frame, origin, length, q_carried = floating_frame(x, q, ref)
-    d = _local_deformation(x, frame, origin, q_carried, ref)
-    K_local = local_stiffness(ref, section)
-    dtype = frame.dtype
-    G = jnp.asarray(_G_HALF, dtype) + jnp.asarray(_G_INV_L, dtype) / length
-    eye3 = jnp.eye(3, dtype=dtype)
-    half = 0.5 * length
+def _kinematics(x: Positions, q: Quaternions, ref: BeamReference) -> _Kinematics:
+    f = _frame(x, q, ref)
+    elongation, theta_a, theta_b = _local_deformation(f, ref)
+    half = 0.5 * elongation
     zero = jnp.zeros_like(half)
-    x_a = jnp.stack([-half, zero, zero])
-    S = jnp.concatenate([-rot.skew(x_a), eye3, rot.skew(x_a), eye3], axis=0)  # x_B = -x_A
-    P = jnp.eye(12, dtype=dtype) - S @ G
-    theta = d.reshape(2, 6)[:, 3:]
-    lam = jax.vmap(rot.Lambda)(theta)
-    H = _blockdiag([eye3, lam[0], eye3, lam[1]])
-    node_rotations = jax.vmap(rot.quat_to_matrix)(q)
-    R_alpha = _blockdiag([frame, node_rotations[0].T @ frame, frame, node_rotations[1].T @ frame])
-    return _CRQuantities(frame, node_rotations, theta, K_local @ d, K_local, P, G, H, R_alpha)
+    d = jnp.stack([-half, zero, zero, *theta_a, half, zero, zero, *theta_b])
+    node_a = _quat_matrix(tuple(q[0, i] for i in range(4)))
+    node_b = _quat_matrix(tuple(q[1, i] for i in range(4)))
+    lam = jax.vmap(rot.Lambda)(jnp.stack([jnp.stack(theta_a), jnp.stack(theta_b)]))
+    return _Kinematics(frame=_matrix(f.rows), length=f.length, d=d, rot_a=_matrix(_mtm(node_a, f.rows)),
+                       rot_b=_matrix(_mtm(node_b, f.rows)), lam_a=lam[0], lam_b=lam[1])
+
+
+def _matrix(rows) -> Float[Array, "3 3"]:
+    return jnp.stack([jnp.stack(row) for row in rows])
+
+
+def _force_terms(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection):
+    """Kinematics, modes ``W``, ``c``, local force ``f_l = K_local d`` (12,) and ``p = P^T H^T f_l`` (12,)."""
+    k = _kinematics(x, q, ref)
+    W, c = _modes(ref, section)
+    # K_local d = W^T (c * W d), with W's constant parts as matrices: under vmap these are plain GEMMs
+    dtype = k.d.dtype
+    w_unit, w_inv = jnp.asarray(_W_UNIT, dtype), jnp.asarray(_W_INV_L0, dtype)
+    strain = w_unit @ k.d + (w_inv @ k.d) / ref.length
+    stress = c * strain
+    f_local = stress @ w_unit + (stress @ w_inv) / ref.length
+    p = k.p_transpose(k.h_transpose(f_local[None, :]))[0]
+    return k, W, c, f_local, p
 
 
 def internal_force(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> Vector12:
     """Internal force of eq. (7), ``R_alpha P^T H^T K_local d`` (12,): global forces, node-frame moments."""
-    c = _cr_quantities(x, q, ref, section)
-    return c.R_alpha @ (c.P.T @ (c.H.T @ c.f_local))
+    k, _, _, _, p = _force_terms(x, q, ref, section)
+    return k.rotate(p[None, :])[0]
 
 
 def _dLambdaT_m(theta: Float[Array, "3"], m: Float[Array, "3"]) -> Float[Array, "3 3"]:
@@ -277,9 +468,28 @@ def _dLambdaT_m(theta: Float[Array, "3"], m: Float[Array, "3"]) -> Float[Array, 
     return -0.5 * rot.skew(m) + 2.0 * dz * jnp.outer(w, theta) + z * (jnp.outer(theta, m) + tm * eye3 - 2.0 * jnp.outer(m, theta))
 
 
-def _stack_skews(v: Vector12, mask: tuple[bool, bool, bool, bool]) -> Float[Array, "12 3"]:
-    parts = v.reshape(4, 3)
-    return jnp.concatenate([rot.skew(p) if keep else jnp.zeros((3, 3), v.dtype) for p, keep in zip(parts, mask)])
+def _skew_rows(p: Vector12, mask: tuple[bool, bool, bool, bool]) -> Float[Array, "3 12"]:
+    """Rows of ``F^T`` for ``F = [skew(p_1); ...; skew(p_4)]`` (12, 3), blocks left out where ``mask`` is False."""
+    parts = p.reshape(4, 3)
+    return jnp.concatenate([rot.skew(v).T if keep else jnp.zeros((3, 3), p.dtype) for v, keep in zip(parts, mask)],
+                           axis=1)
+
+
+def _outer_sum(left: Float[Array, "k 12"], right: Float[Array, "k 12"]) -> Matrix12:
+    """``sum_j left_j right_j^T`` (12, 12), unrolled over j: one fused elementwise loop under ``vmap``."""
+    out = left[0][:, None] * right[0][None, :]
+    for j in range(1, left.shape[0]):
+        out = out + left[j][:, None] * right[j][None, :]
+    return out
+
+
+def _blockdiag(blocks):
+    n = len(blocks)
+    rows = []
+    for i, b in enumerate(blocks):
+        z = jnp.zeros_like(b)
+        rows.append(jnp.concatenate([b if j == i else z for j in range(n)], axis=1))
+    return jnp.concatenate(rows, axis=0)
 
 
 def crf_tangent(
@@ -292,24 +502,34 @@ def crf_tangent(
     blockdiag(0, skew(m_A), 0, skew(m_B))`` is not in the white paper: it is the derivative of ``R_i^T`` in
     ``R_alpha``, which appears because moments are expressed in the (moving) node frames, as in Chrono.
     ``(n_A, m_A, n_B, m_B) = P^T H^T K_local d``.
+
+    Evaluated as a sum of outer products: with ``u_k = R_alpha P^T H^T w_k`` (``K_local = W^T diag(c) W``),
+    ``g_i = R_alpha G^T e_i``, ``a_i = R_alpha F_nm e_i`` and ``b_i = R_alpha P^T F_n e_i``,
+    ``K = sum_k c_k u_k u_k^T - sum_i (a_i g_i^T + g_i b_i^T) + blockdiag(0, skew(f_mA), 0, skew(f_mB))``, the last
+    being ``R_alpha K_GN R_alpha^T`` with ``f_m`` the node-frame moments of the force.
     """
-    c = _cr_quantities(x, q, ref, section)
-    h = c.H.T @ c.f_local
-    p = c.P.T @ h
-    K_GM = c.P.T @ c.H.T @ c.K_local @ c.H @ c.P
-    F_nm = _stack_skews(p, (True, True, True, True))
-    F_n = _stack_skews(p, (True, False, True, False))
-    bracket = K_GM - F_nm @ c.G - c.G.T @ F_n.T @ c.P
-    m = p.reshape(4, 3)
-    z3 = jnp.zeros((3, 3), p.dtype)
-    bracket = bracket + _blockdiag([z3, rot.skew(m[1]), z3, rot.skew(m[3])])
+    k, W, c, f_local, p = _force_terms(x, q, ref, section)
+    U = k.rotate(k.p_transpose(k.h_transpose(W)))  # (6, 12)
+    g = k.rotate(k.g())  # (3, 12)
+    a = k.rotate(_skew_rows(p, (True, True, True, True)))
+    b = k.rotate(k.p_transpose(_skew_rows(p, (True, False, True, False))))
+    left = [c[:, None] * U, -a, -g]
+    right = [U, g, b]
     if geometric_H:
-        m_local = c.f_local.reshape(4, 3)
-        L_H = _blockdiag(
-            [z3, _dLambdaT_m(c.theta[0], m_local[1]) @ c.H[3:6, 3:6], z3, _dLambdaT_m(c.theta[1], m_local[3]) @ c.H[9:12, 9:12]]
-        )
-        bracket = bracket + c.P.T @ L_H @ c.P
-    return c.R_alpha @ bracket @ c.R_alpha.T
+        # K_GH = R_alpha P^T L_H P R_alpha^T = sum_j Y_j X_j Y_j^T over the nodes, Y_j = R_alpha P^T E_j (E_j
+        # selects node j's rotational block), X_j = d(Lambda_j^T m_j)/d theta_j Lambda_j
+        m_local = f_local.reshape(4, 3)
+        eye = jnp.eye(3, dtype=p.dtype)
+        zero = jnp.zeros((3, 3), p.dtype)
+        for j, theta, lam in ((1, k.d[3:6], k.lam_a), (3, k.d[9:12], k.lam_b)):
+            Y = k.rotate(k.p_transpose(jnp.concatenate([eye if i == j else zero for i in range(4)], axis=1)))
+            X = _dLambdaT_m(theta, m_local[j]) @ lam
+            left.append(X.T @ Y)
+            right.append(Y)
+    K = _outer_sum(jnp.concatenate(left), jnp.concatenate(right))
+    f = k.rotate(p[None, :])[0]
+    z3 = jnp.zeros((3, 3), p.dtype)
+    return K + _blockdiag([z3, rot.skew(f[3:6]), z3, rot.skew(f[9:12])])
 
 
 def symmetric_crf_tangent(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> Matrix12:
@@ -317,15 +537,17 @@ def symmetric_crf_tangent(x: Positions, q: Quaternions, ref: BeamReference, sect
 
     ``K = R_alpha (K_GM - F_sy G - G^T F_sy^T P) R_alpha^T`` with ``F_sy = (F_nm + F_n) / 2``; the bracket is then
     replaced by its symmetric part (the paper's form is symmetric only up to O(force * strain) terms), so a
-    symmetric linear solver may be used.
+    symmetric linear solver may be used. Evaluated as :func:`crf_tangent`:
+    ``K = sum_k c_k u_k u_k^T - sym(sum_i (a_i + b_i) g_i^T)`` with ``a_i``, ``b_i`` built on ``F_sy``.
     """
-    c = _cr_quantities(x, q, ref, section)
-    p = c.P.T @ (c.H.T @ c.f_local)
-    K_GM = c.P.T @ c.H.T @ c.K_local @ c.H @ c.P
-    F_sy = 0.5 * (_stack_skews(p, (True, True, True, True)) + _stack_skews(p, (True, False, True, False)))
-    bracket = K_GM - F_sy @ c.G - c.G.T @ F_sy.T @ c.P
-    bracket = 0.5 * (bracket + bracket.T)
-    return c.R_alpha @ bracket @ c.R_alpha.T
+    k, W, c, _, p = _force_terms(x, q, ref, section)
+    U = k.rotate(k.p_transpose(k.h_transpose(W)))
+    g = k.rotate(k.g())
+    F_sy_rows = _skew_rows(p * jnp.repeat(jnp.asarray([1.0, 0.5, 1.0, 0.5], p.dtype), 3), (True, True, True, True))
+    s = k.rotate(F_sy_rows) + k.rotate(k.p_transpose(F_sy_rows))  # a_i + b_i
+    K = _outer_sum(jnp.concatenate([c[:, None] * U, -s]), jnp.concatenate([U, g]))
+    # exactly symmetric: the material part already is; the symmetric part of the rest is taken here
+    return 0.5 * (K + K.T)
 
 
 def autodiff_tangent(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> Matrix12:
