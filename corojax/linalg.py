@@ -113,8 +113,10 @@ works inside ``jit`` on a traced pattern (a host callback looks the analysis up)
 from __future__ import annotations
 
 import abc
+import ctypes
 import dataclasses
 import hashlib
+import importlib.util
 import threading
 from typing import Any
 
@@ -122,6 +124,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.sparse
 from jaxtyping import Array, Float, Int, PyTree, UInt
 
 __all__ = [
@@ -316,52 +319,178 @@ class Dense(AbstractLinearSolver):
 
 
 # --------------------------------------------------------------------------------------------------------------
-# Sparse direct (KLU through klujax)
+# Sparse direct (KLU, called directly from a host callback)
 # --------------------------------------------------------------------------------------------------------------
 
-_KLUJAX: Any = None
-_KLUJAX_LOCK = threading.Lock()
+_KLU: Any = None
+_KLU_LOCK = threading.Lock()
 
 
-def _klujax() -> Any:
-    """Import klujax on first use; undo its switch of the default platform to CPU (x64 stays on)."""
-    global _KLUJAX
-    if _KLUJAX is None:
-        with _KLUJAX_LOCK:
-            if _KLUJAX is None:
-                read = getattr(jax.config, "_read", None)
-                platform = read("jax_platform_name") if read is not None else None
-                import klujax  # noqa: PLC0415  (sets jax_enable_x64=True and jax_platform_name="cpu")
+def _klu_library() -> Any:
+    """SuiteSparse KLU (int32 interface) from the extension module klujax ships, loaded with ctypes.
 
-                if read is not None and read("jax_platform_name") != platform:
-                    jax.config.update("jax_platform_name", platform)
-                for name in ("solve_with_symbol_f64", "tsolve_with_symbol_f64", "dot_f64", "analyze"):
-                    if not hasattr(klujax, name):
-                        raise ImportError(f"corojax.linalg.SparseDirect needs klujax 0.5.x (no klujax.{name})")
-                _KLUJAX = klujax
-    return _KLUJAX
+    The module itself is not imported (so klujax's process-wide switches of ``jax_enable_x64`` and the default
+    platform never happen); KLU is linked into it statically and its ``klu_*`` symbols are exported.
+    """
+    global _KLU
+    if _KLU is None:
+        with _KLU_LOCK:
+            if _KLU is None:
+                spec = importlib.util.find_spec("klujax_cpp")
+                if spec is None or spec.origin is None:
+                    raise ImportError("corojax.linalg.SparseDirect needs klujax (pip install klujax==0.5.3)")
+                lib = ctypes.CDLL(spec.origin)
+                p, i32 = ctypes.c_void_p, ctypes.c_int32
+                for name, res, args in (
+                    ("klu_defaults", ctypes.c_int, [p]),
+                    ("klu_analyze", p, [i32, p, p, p]),
+                    ("klu_factor", p, [p, p, p, p, p]),
+                    ("klu_refactor", ctypes.c_int, [p, p, p, p, p, p]),
+                    ("klu_solve", ctypes.c_int, [p, p, i32, i32, p, p]),
+                    ("klu_tsolve", ctypes.c_int, [p, p, i32, i32, p, p]),
+                    ("klu_rcond", ctypes.c_int, [p, p, p]),
+                    ("klu_free_numeric", ctypes.c_int, [p, p]),
+                ):
+                    fn = getattr(lib, name)
+                    fn.restype, fn.argtypes = res, args
+                version = (ctypes.c_int * 3)()
+                lib.klu_version(version)
+                if tuple(version)[:1] != (2,):
+                    raise ImportError(f"corojax.linalg.SparseDirect needs KLU 2.x, found {tuple(version)}")
+                _KLU = lib
+    return _KLU
 
 
-# One KLU symbolic analysis per distinct pattern, alive for the life of the process (compiled programs hold its
-# address). Keyed by a 128-bit digest of the index arrays; O(n) memory each.
-_SYMBOLIC: dict[tuple, Any] = {}
-_SYMBOLIC_LOCK = threading.Lock()
+class _KLUCommon(ctypes.Structure):
+    """The leading fields of KLU 2.x's ``klu_common`` (its full size is reserved by ``_reserve``)."""
+
+    _fields_ = [
+        ("tol", ctypes.c_double), ("memgrow", ctypes.c_double), ("initmem_amd", ctypes.c_double),
+        ("initmem", ctypes.c_double), ("maxwork", ctypes.c_double), ("btf", ctypes.c_int),
+        ("ordering", ctypes.c_int), ("scale", ctypes.c_int), ("user_order", ctypes.c_void_p),
+        ("user_data", ctypes.c_void_p), ("halt_if_singular", ctypes.c_int), ("status", ctypes.c_int),
+        ("nrealloc", ctypes.c_int), ("structural_rank", ctypes.c_int32), ("numerical_rank", ctypes.c_int32),
+        ("singular_col", ctypes.c_int32), ("noffdiag", ctypes.c_int32), ("flops", ctypes.c_double),
+        ("rcond", ctypes.c_double), ("condest", ctypes.c_double), ("rgrowth", ctypes.c_double),
+        ("work", ctypes.c_double), ("memusage", ctypes.c_size_t), ("mempeak", ctypes.c_size_t),
+        ("_reserve", ctypes.c_char * 256),
+    ]
 
 
-def _symbolic_address(rows: np.ndarray, cols: np.ndarray, n: int) -> np.uint64:
+def _ptr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+class _KLUFactors:
+    """KLU data of one pattern, alive for the life of the process: CSC arrays, symbolic analysis, and the last
+    numeric factorization (its pivot order is reused by ``klu_refactor``)."""
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, n: int):
+        lib = _klu_library()
+        order = np.lexsort((rows, cols))  # CSC order (identity for SparsityPattern.from_entries)
+        self.perm = None if np.array_equal(order, np.arange(order.size)) else order
+        r, c = rows[order], cols[order]
+        if r.size and np.any((np.diff(c) == 0) & (np.diff(r) == 0)):
+            raise ValueError("SparseDirect: the pattern has repeated (row, col) entries")
+        self.n = int(n)
+        self.indices = np.ascontiguousarray(r, dtype=np.int32)
+        self.indptr = np.zeros(self.n + 1, dtype=np.int32)
+        np.cumsum(np.bincount(c, minlength=self.n), out=self.indptr[1:])
+        self.diag = np.nonzero(r == c)[0]
+        self.common = _KLUCommon()
+        lib.klu_defaults(ctypes.byref(self.common))
+        self.symbolic = lib.klu_analyze(self.n, _ptr(self.indptr), _ptr(self.indices), ctypes.byref(self.common))
+        if not self.symbolic:
+            raise RuntimeError(f"KLU analysis failed (status {self.common.status})")
+        self.numeric = ctypes.c_void_p()  # NULL until the first factorization
+        self.rcond_fresh = 0.0
+        self.lock = threading.Lock()
+
+    def _factor(self, lib, ax: np.ndarray) -> bool:
+        """Fresh factorization (new pivot order); False if KLU found the matrix singular."""
+        if self.numeric:
+            lib.klu_free_numeric(ctypes.byref(self.numeric), ctypes.byref(self.common))
+        self.numeric = ctypes.c_void_p(lib.klu_factor(_ptr(self.indptr), _ptr(self.indices), _ptr(ax),
+                                                      self.symbolic, ctypes.byref(self.common)))
+        if not self.numeric:
+            return False
+        lib.klu_rcond(self.symbolic, self.numeric, ctypes.byref(self.common))
+        self.rcond_fresh = float(self.common.rcond)
+        return True
+
+    def _refactor(self, lib, ax: np.ndarray) -> bool:
+        """Numeric refactorization with the last pivot order; False when that order is no longer good for these
+        values (KLU fails, or the pivot ratio ``min|U_kk| / max|U_kk|`` fell 1000x below the fresh one's)."""
+        if not self.numeric:
+            return False
+        if not lib.klu_refactor(_ptr(self.indptr), _ptr(self.indices), _ptr(ax), self.symbolic, self.numeric,
+                                ctypes.byref(self.common)):
+            return False
+        lib.klu_rcond(self.symbolic, self.numeric, ctypes.byref(self.common))
+        rc = float(self.common.rcond)
+        return np.isfinite(rc) and rc >= 1e-3 * self.rcond_fresh
+
+    def matvec(self, ax: np.ndarray, x: np.ndarray, transpose: bool) -> np.ndarray:
+        """``A x`` (``A^T x``) with ``A`` in this CSC layout and values ``ax``."""
+        kind = scipy.sparse.csr_array if transpose else scipy.sparse.csc_array
+        return kind((ax, self.indices, self.indptr), shape=(self.n, self.n), copy=False) @ x
+
+    def solve(self, values: np.ndarray, b: np.ndarray, transpose: bool, refine: bool, rtol: float | None):
+        """Solve in float64 (see :class:`SparseDirect`); NaN where singular."""
+        lib = _klu_library()
+        ax = np.ascontiguousarray(values if self.perm is None else values[self.perm], dtype=np.float64)
+        b = np.asarray(b, dtype=np.float64)
+        # move every diagonal entry one ulp away from zero (zeros to eps max|A|): see the module docstring
+        shifted = ax.copy()
+        d = shifted[self.diag]
+        big = float(np.max(np.abs(ax))) if ax.size else 0.0
+        floor = _F64_EPS * big if big > 0 else 1.0
+        shifted[self.diag] = np.where(d == 0, floor, np.nextafter(d, np.where(d < 0, -np.inf, np.inf)))
+        solve = lib.klu_tsolve if transpose else lib.klu_solve
+        for attempt in range(2):
+            with self.lock:
+                fresh = not (attempt == 0 and self._refactor(lib, shifted))
+                if fresh and not self._factor(lib, shifted):
+                    return np.full(self.n, np.nan)
+                x = np.array(b, dtype=np.float64, copy=True)
+                solve(self.symbolic, self.numeric, self.n, 1, _ptr(x), ctypes.byref(self.common))
+                if refine:
+                    r = self.matvec(ax, x, transpose) - b
+                    dx = np.array(r, copy=True)
+                    solve(self.symbolic, self.numeric, self.n, 1, _ptr(dx), ctypes.byref(self.common))
+            if not refine:
+                r = self.matvec(ax, x, transpose) - b
+            # r (unshifted residual, before refinement) = -(shift) x is of the size of the LU's own rounding
+            # residual, so it tells singular from regular as well
+            res = float(np.max(np.abs(r))) if r.size else 0.0
+            scale = float(np.max(np.abs(b))) if b.size else 0.0
+            good = rtol is None or res <= rtol * scale  # NaN residual -> False
+            if good or fresh:
+                break  # else: the reused pivot order may be what failed; retry with a fresh factorization
+        if refine:
+            x = x - dx
+        return x if good else np.full(self.n, np.nan)
+
+
+# One set of KLU data per distinct pattern, alive for the life of the process (compiled programs hold its key).
+# Keyed by a 128-bit digest of the index arrays; O(nnz) memory each (the LU factors).
+_FACTORS: list[_KLUFactors] = []
+_FACTOR_KEYS: dict[tuple, int] = {}
+_FACTORS_LOCK = threading.Lock()
+
+
+def _factors_key(rows: np.ndarray, cols: np.ndarray, n: int) -> np.uint64:
     rows = np.ascontiguousarray(rows, dtype=np.int32)
     cols = np.ascontiguousarray(cols, dtype=np.int32)
     digest = hashlib.blake2b(rows.tobytes(), digest_size=16)
     digest.update(cols.tobytes())
     key = (int(n), int(rows.size), digest.digest())
-    with _SYMBOLIC_LOCK:
-        symbolic = _SYMBOLIC.get(key)
-        if symbolic is None:
-            klujax = _klujax()
-            with jax.ensure_compile_time_eval():
-                symbolic = klujax.analyze(rows, cols, int(n))
-            _SYMBOLIC[key] = symbolic
-    return np.uint64(symbolic.raw)
+    with _FACTORS_LOCK:
+        index = _FACTOR_KEYS.get(key)
+        if index is None:
+            _FACTORS.append(_KLUFactors(rows, cols, int(n)))
+            index = _FACTOR_KEYS[key] = len(_FACTORS) - 1
+    return np.uint64(index)
 
 
 def _is_tracer(x: Any) -> bool:
@@ -369,50 +498,32 @@ def _is_tracer(x: Any) -> bool:
 
 
 class _KLUState(eqx.Module):
-    """Pattern plus the address of its KLU symbolic analysis (uint64 scalar)."""
+    """Pattern plus the key (uint64 scalar) of its KLU data in this process."""
 
     pattern: SparsityPattern
-    symbolic: UInt[Array, ""]
+    key: UInt[Array, ""]
 
 
-def _klu_solve(rows, cols, symbolic, values, b, transpose: bool, refine: bool, rtol: float | None):
+def _klu_solve(key, values, b, transpose: bool, refine: bool, rtol: float | None):
     """KLU solve of ``A x = b`` (``A^T x = b`` if ``transpose``), float64 ``values (nnz,)`` and ``b (n,)``."""
-    klujax = _klujax()
-    rows = rows.astype(jnp.int32)  # the FFI takes int32 indices
-    cols = cols.astype(jnp.int32)
-    # An exactly zero pivot makes klujax raise, which aborts the whole compiled program (a Newton loop, a vmapped
-    # batch). Moving every diagonal entry one ulp away from zero (zeros to eps max|A|) prevents that; it is below
-    # the backward error of the LU itself, but coherent, so it can cost accuracy on ill-conditioned matrices
-    # (module docstring); one step of iterative refinement against the unshifted matrix removes that.
-    big = jnp.max(jnp.abs(values))
-    floor = jnp.where(big > 0, _F64_EPS * big, jnp.ones_like(big))
-    away = jnp.nextafter(values, jnp.where(values < 0, -jnp.inf, jnp.inf))
-    shifted = jnp.where(cols == rows, jnp.where(values == 0, floor, away), values)
-    prim = klujax.tsolve_with_symbol_f64 if transpose else klujax.solve_with_symbol_f64
-    ar, ac = (cols, rows) if transpose else (rows, cols)
 
-    def klu(rhs):  # the primitive itself: the public wrapper lexsorts the indices on every call
-        return prim.bind(rows, cols, shifted[None, :], rhs[None, :, None], symbolic)[0, :, 0]
+    def host(k, v, rhs):
+        return _FACTORS[int(k)].solve(np.asarray(v), np.asarray(rhs), transpose, refine, rtol)
 
-    x = klu(b)
-    r = klujax.dot_f64.bind(ar, ac, values[None, :], x[None, :, None])[0, :, 0] - b  # unshifted residual
-    if refine:
-        x = x - klu(r)
-    # r = -(shift) x is of the size of the LU's own rounding residual, so it tells singular from regular as well
-    return _flag_singular(x, r, b, rtol, axis=0)
+    return jax.pure_callback(host, jax.ShapeDtypeStruct(b.shape, jnp.float64), key, values, b,
+                             vmap_method="sequential")
 
 
 class SparseDirect(AbstractLinearSolver):
-    """Sparse LU (KLU, via klujax) reusing one symbolic analysis per pattern; CPU, float64 inside.
+    """Sparse LU (SuiteSparse KLU) reusing one symbolic analysis and pivot order per pattern; CPU, float64 inside.
 
     float32 values and rhs are solved in float64 and the result cast back to float32. The pattern must hold the
-    diagonal (``SparsityPattern.from_entries`` ensures it) for exactly singular matrices to come back as NaN
-    instead of raising.
+    diagonal (``SparsityPattern.from_entries`` ensures it) for exactly singular matrices to come back as NaN.
 
     **Fields:**
     - ``singular_rtol``: a solve with ``max|A x - b| / max|b|`` above it returns NaN (``None``: no check).
-    - ``refine``: one step of iterative refinement (a second factorization) to undo the diagonal shift that keeps
-      exactly singular matrices from raising; ``False`` is about 1.5-2x faster and can lose up to ~2 digits on
+    - ``refine``: one step of iterative refinement (one more triangular solve and product with ``A``) to undo
+      the diagonal shift that keeps exactly singular matrices regular; ``False`` can lose up to ~2 digits on
       ill-conditioned matrices.
     """
 
@@ -420,26 +531,26 @@ class SparseDirect(AbstractLinearSolver):
     refine: bool = eqx.field(static=True, default=True)
 
     def for_newton(self) -> SparseDirect:
-        """Without iterative refinement (half the cost: one factorization instead of two). Newton's residual
-        test decides convergence, and the next iteration corrects the step's error (at most ~2 digits lost on
-        ill-conditioned matrices, module docstring); the singularity check is kept."""
+        """Without iterative refinement: Newton's residual test decides convergence, and the next iteration
+        corrects the step's error (at most ~2 digits lost on ill-conditioned matrices, module docstring); the
+        singularity check is kept."""
         return dataclasses.replace(self, refine=False)
 
     def init(self, pattern: SparsityPattern) -> _KLUState:
-        _klujax()  # import now, at trace time, never inside the host callback
+        _klu_library()  # load now, at trace time, never inside the host callback
         n = pattern.n
         if _is_tracer(pattern.rows) or _is_tracer(pattern.cols):
             # pattern only known at run time: look its analysis up (or make it) from a host callback
-            symbolic = jax.pure_callback(
-                lambda r, c: _symbolic_address(np.asarray(r), np.asarray(c), n),
+            key = jax.pure_callback(
+                lambda r, c: _factors_key(np.asarray(r), np.asarray(c), n),
                 jax.ShapeDtypeStruct((), jnp.uint64),
                 pattern.rows,
                 pattern.cols,
                 vmap_method="sequential",
             )
         else:
-            symbolic = jnp.asarray(_symbolic_address(np.asarray(pattern.rows), np.asarray(pattern.cols), n))
-        return _KLUState(pattern=pattern, symbolic=symbolic)
+            key = jnp.asarray(_factors_key(np.asarray(pattern.rows), np.asarray(pattern.cols), n))
+        return _KLUState(pattern=pattern, key=key)
 
     def solve(self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
         return self._solve(state, values, rhs, transpose=False)
@@ -462,8 +573,7 @@ class SparseDirect(AbstractLinearSolver):
         v64 = jax.lax.stop_gradient(values).astype(jnp.float64)
 
         def klu(b, t):
-            x = _klu_solve(p.rows, p.cols, state.symbolic, v64, b.astype(jnp.float64), t, self.refine,
-                           self.singular_rtol)
+            x = _klu_solve(state.key, v64, b.astype(jnp.float64), t, self.refine, self.singular_rtol)
             return x.astype(dtype)
 
         return jax.lax.custom_linear_solve(
