@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from . import rotations as rot
@@ -28,6 +29,7 @@ __all__ = [
     "weight",
     "residual",
     "tangent_values",
+    "beam_block_values",
     "apply_increment",
     "expand_free",
 ]
@@ -91,13 +93,26 @@ def tangent_values(
     d = model.dofs
     xe, qe = _beam_state(model, x, q)
     Ke = jax.vmap(tangent.beam)(xe, qe, model.beams.reference, model.beams.section)
-    nnz = d.pattern_rows.array.shape[0]
-    values = jax.ops.segment_sum(
-        Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
-    )
+    values = beam_block_values(model, Ke)
     m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
     K_load = -load_factor * jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)
     return values.at[d.node_rot_slots.array].add(K_load.reshape(-1)[d.node_rot_entries.array])
+
+
+def _beam_slot_map(dofs) -> np.ndarray:
+    """``(144 e,)`` slot in the sparsity pattern of every entry of every element matrix; ``nnz`` (out of range,
+    dropped) where its row or column is fixed. NumPy at trace time (static topology)."""
+    nnz = dofs.pattern_rows.array.shape[0]
+    slot_map = np.full(dofs.beam_dofs.array.shape[0] * 144, nnz, dtype=np.int32)
+    slot_map[dofs.beam_entries.array] = dofs.beam_slots.array
+    return slot_map
+
+
+def beam_block_values(model: Model, Ke: Float[Array, "e 12 12"]) -> Float[Array, " nnz"]:
+    """Element matrices ``(e, 12, 12)`` (element dofs) assembled on the free-dof pattern, ``(nnz,)``: one
+    scatter-add of all ``144 e`` entries, those on fixed dofs dropped."""
+    nnz = model.dofs.pattern_rows.array.shape[0]
+    return jnp.zeros((nnz,), Ke.dtype).at[_beam_slot_map(model.dofs)].add(Ke.reshape(-1), mode="drop")
 
 
 def expand_free(model: Model, du_free: Float[Array, " free"]) -> Float[Array, "nodes 6"]:

@@ -642,9 +642,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             Ke = jax.vmap(lambda *args: jax.jacfwd(elem_part)(zero12, *args))(
                 se, xe, qe, me, ove, model.beams.reference, model.beams.section
             )
-            values = values + jax.ops.segment_sum(
-                Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
-            )
+            values = values + assembly.beam_block_values(model, Ke)
         return values
 
     def newton(start: _NodeData, g_start, h, t1):
@@ -963,9 +961,7 @@ def mass_matrix_values(model: Model, mass: AbstractMass, x=None, q=None) -> Floa
         Ke = jax.vmap(lambda x, q, r, s: _element_mass_matrix(mass.element_blocks(x, q, r), mass.element_mass(r, s)))(
             xe, qe, ref, sec
         )
-        values = values + jax.ops.segment_sum(
-            Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
-        )
+        values = values + assembly.beam_block_values(model, Ke)
     return values
 
 

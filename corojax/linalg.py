@@ -443,9 +443,12 @@ class _KLUFactors:
         # move every diagonal entry one ulp away from zero (zeros to eps max|A|): see the module docstring
         shifted = ax.copy()
         d = shifted[self.diag]
-        big = float(np.max(np.abs(ax))) if ax.size else 0.0
-        floor = _F64_EPS * big if big > 0 else 1.0
-        shifted[self.diag] = np.where(d == 0, floor, np.nextafter(d, np.where(d < 0, -np.inf, np.inf)))
+        zero = d == 0
+        away = np.nextafter(d, np.where(d < 0, -np.inf, np.inf))
+        if zero.any():
+            big = float(np.max(np.abs(ax)))
+            away[zero] = _F64_EPS * big if big > 0 else 1.0
+        shifted[self.diag] = away
         solve = lib.klu_tsolve if transpose else lib.klu_solve
         for attempt in range(2):
             with self.lock:

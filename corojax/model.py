@@ -8,6 +8,7 @@ to them just works. Topology (connectivity, dof maps, sparsity pattern) is stati
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -87,10 +88,12 @@ class DofMap(eqx.Module):
     pattern_cols: StaticArray = eqx.field(static=True)
 
     def pattern(self) -> SparsityPattern:
-        """The sparsity pattern of the free-dof tangent (index arrays as JAX arrays)."""
-        return SparsityPattern(
-            rows=jnp.asarray(self.pattern_rows.array), cols=jnp.asarray(self.pattern_cols.array), n=self.n_free
-        )
+        """The sparsity pattern of the free-dof tangent (index arrays as JAX arrays, concrete even under ``jit``:
+        a solver's ``init`` then does its symbolic work at trace time, not on every call)."""
+        with jax.ensure_compile_time_eval():
+            return SparsityPattern(
+                rows=jnp.asarray(self.pattern_rows.array), cols=jnp.asarray(self.pattern_cols.array), n=self.n_free
+            )
 
     @property
     def n_dofs(self) -> int:
