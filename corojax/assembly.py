@@ -29,6 +29,7 @@ __all__ = [
     "weight",
     "residual",
     "tangent_values",
+    "residual_and_tangent",
     "beam_block_values",
     "apply_increment",
     "expand_free",
@@ -51,8 +52,12 @@ def beam_forces(model: Model, x: Positions, q: Quaternions) -> Float[Array, "e 1
 
 def internal_force(model: Model, x: Positions, q: Quaternions) -> Float[Array, " dofs"]:
     """Assembled internal force on all ``6 n_nodes`` dofs (world forces, node-frame moments)."""
-    f = jnp.zeros(model.dofs.n_dofs, x.dtype)
-    return f.at[model.dofs.beam_dofs.array.reshape(-1)].add(beam_forces(model, x, q).reshape(-1))
+    return _assemble_forces(model, beam_forces(model, x, q))
+
+
+def _assemble_forces(model: Model, fe: Float[Array, "e 12"]) -> Float[Array, " dofs"]:
+    f = jnp.zeros(model.dofs.n_dofs, fe.dtype)
+    return f.at[model.dofs.beam_dofs.array.reshape(-1)].add(fe.reshape(-1))
 
 
 def node_mass(model: Model) -> Float[Array, " nodes"]:
@@ -90,9 +95,24 @@ def tangent_values(
     model: Model, x: Positions, q: Quaternions, load_factor, tangent: AbstractTangent
 ) -> Float[Array, " nnz"]:
     """Values of the free-dof tangent ``d r / d(dx, dphi)`` on ``model.dofs.pattern()``."""
-    d = model.dofs
     xe, qe = _beam_state(model, x, q)
     Ke = jax.vmap(tangent.beam)(xe, qe, model.beams.reference, model.beams.section)
+    return _tangent_values(model, q, load_factor, Ke)
+
+
+def residual_and_tangent(
+    model: Model, x: Positions, q: Quaternions, load_factor, tangent: AbstractTangent
+) -> tuple[Float[Array, " free"], Float[Array, " nnz"]]:
+    """:func:`residual` and :func:`tangent_values` from one pass of the element kernels
+    (``tangent.beam_force_and_tangent``): one copy of them in a compiled Newton loop."""
+    xe, qe = _beam_state(model, x, q)
+    fe, Ke = jax.vmap(tangent.beam_force_and_tangent)(xe, qe, model.beams.reference, model.beams.section)
+    r = _assemble_forces(model, fe) - external_force(model, q, load_factor)
+    return r[model.dofs.free.array], _tangent_values(model, q, load_factor, Ke)
+
+
+def _tangent_values(model: Model, q: Quaternions, load_factor, Ke: Float[Array, "e 12 12"]) -> Float[Array, " nnz"]:
+    d = model.dofs
     values = beam_block_values(model, Ke)
     m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
     K_load = -load_factor * jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)

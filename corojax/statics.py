@@ -129,7 +129,13 @@ def _increment_norm(model: Model, du: Array) -> Array:
 
 
 class _Newton(eqx.Module):
-    """One Newton-Raphson solve at a fixed load factor (compiled ``while_loop``)."""
+    """One Newton-Raphson solve at a fixed load factor (compiled ``while_loop``).
+
+    Each pass evaluates the residual and the tangent at the current state from one pass of the element kernels
+    (:func:`corojax.assembly.residual_and_tangent`: one copy of them in the compiled program, and no separate
+    residual evaluation per iteration), tests convergence, and otherwise solves for and applies the correction
+    (skipped by a ``lax.cond`` once converged). An attempt with ``k`` iterations makes ``k + 1`` passes.
+    """
 
     tangent: AbstractTangent
     linear_solver: AbstractLinearSolver
@@ -140,78 +146,82 @@ class _Newton(eqx.Module):
 
     def __call__(self, model, solver_state, force_scale, x, q, lam):
         dtype = x.dtype
-        r0 = assembly.residual(model, x, q, lam)
-        n_hist = self.max_iterations + 1
-        hist0 = jnp.full((n_hist,), jnp.nan, dtype).at[0].set(jnp.linalg.norm(r0))
-        init = (x, q, r0, jnp.asarray(jnp.inf, dtype), jnp.asarray(0), jnp.asarray(False), RESULTS.successful, hist0)
-
-        def converged(rn, dn):
-            return _converged(rn, dn, force_scale, self.tol, self.increment_tol)
+        hist0 = jnp.full((self.max_iterations + 1,), jnp.nan, dtype)
+        init = (x, q, jnp.asarray(jnp.inf, dtype), jnp.asarray(0), jnp.asarray(False), RESULTS.successful, hist0)
 
         def cond(carry):
-            _, _, r, dn, it, done, status, _ = carry
-            return (~done) & (status == RESULTS.successful) & (it < self.max_iterations)
+            _, _, _, _, done, status, _ = carry
+            return (~done) & (status == RESULTS.successful)
 
         def body(carry):
-            x, q, r, _, it, _, _, hist = carry
-            values = assembly.tangent_values(model, x, q, lam, self.tangent)
-            du = self.linear_solver.solve(solver_state, values, -r)
-            singular = ~jnp.all(jnp.isfinite(du))
-            du = jnp.where(singular, jnp.zeros_like(du), du)
-
-            def trial(alpha):
-                xt, qt = assembly.apply_increment(model, x, q, alpha * du)
-                rt = assembly.residual(model, xt, qt, lam)
-                return xt, qt, rt, jnp.linalg.norm(rt)
-
-            one = jnp.asarray(1.0, dtype)
-            xt, qt, rt, rnt = trial(one)
-            alpha = one
-            if self.line_search_steps > 0:
-                # Crisfield's line search on the energy slope s(alpha) = du . r(alpha): s(0) = -du.K du < 0. Keep
-                # the full step unless the slope changed sign and grew past |s(0)| / 2; then regula falsi on s.
-                s0 = jnp.dot(du, r)
-                s1 = jnp.dot(du, rt)
-                need = jnp.isfinite(s1) & (s0 < 0.0) & (s1 > 0.5 * jnp.abs(s0))
-
-                def ls_cond(c):
-                    k, need, *_ = c
-                    return need & (k < self.line_search_steps)
-
-                def ls_body(c):
-                    k, _, lo, s_lo, hi, s_hi, _ = c
-                    a = jnp.clip(lo - s_lo * (hi - lo) / (s_hi - s_lo), lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
-                    cand = trial(a)
-                    s = jnp.dot(du, cand[2])
-                    up = s > 0.0
-                    lo, s_lo = jnp.where(up, lo, a), jnp.where(up, s_lo, s)
-                    hi, s_hi = jnp.where(up, a, hi), jnp.where(up, s, s_hi)
-                    need = jnp.isfinite(s) & (jnp.abs(s) > 0.5 * jnp.abs(s0))
-                    return k + 1, need, lo, s_lo, hi, s_hi, (a, *cand)
-
-                zero = jnp.zeros_like(one)
-                init_ls = (jnp.asarray(0), need, zero, s0, one, s1, (one, xt, qt, rt, rnt))
-                *_, best = jax.lax.while_loop(ls_cond, ls_body, init_ls)
-                alpha, xt, qt, rt, rnt = best
-            dn = _increment_norm(model, alpha * du)
-            status = RESULTS.where(singular, RESULTS.singular_tangent, RESULTS.successful)
-            status = RESULTS.where(~singular & ~jnp.isfinite(rnt), RESULTS.nonfinite_residual, status)
-            it = it + 1
+            x, q, dn, it, _, _, hist = carry
+            r, values = assembly.residual_and_tangent(model, x, q, lam, self.tangent)
+            rn = jnp.linalg.norm(r)
+            hist = hist.at[it].set(rn)
+            status = RESULTS.where(jnp.isfinite(rn), RESULTS.successful, RESULTS.nonfinite_residual)
             # give up early on an attempt that is going nowhere: still above the starting residual after
             # max(8, max_iterations // 3) iterations (a converging attempt is far below it by then); the caller
             # then cuts the load increment back
-            diverging = (it >= max(8, self.max_iterations // 3)) & (rnt >= hist[0])
+            diverging = (it >= max(8, self.max_iterations // 3)) & (rn >= hist[0])
             status = RESULTS.where((status == RESULTS.successful) & diverging, RESULTS.newton_failed, status)
-            hist = hist.at[it].set(rnt)
-            keep = status == RESULTS.successful
-            x = jnp.where(keep, xt, x)
-            q = jnp.where(keep, qt, q)
-            r = jnp.where(keep, rt, r)
-            return x, q, r, dn, it, converged(rnt, dn) & keep, status, hist
+            done = (it > 0) & _converged(rn, dn, force_scale, self.tol, self.increment_tol)
+            done = done & (status == RESULTS.successful)
+            exhausted = ~done & (it >= self.max_iterations)
+            status = RESULTS.where((status == RESULTS.successful) & exhausted, RESULTS.newton_failed, status)
+            step = ~done & (status == RESULTS.successful)
 
-        x, q, r, dn, it, done, status, hist = jax.lax.while_loop(cond, body, init)
+            def correction(_):
+                du = self.linear_solver.solve(solver_state, values, -r)
+                singular = ~jnp.all(jnp.isfinite(du))
+                du = jnp.where(singular, jnp.zeros_like(du), du)
+                return self._line_search(model, x, q, lam, r, du), singular
+
+            def no_correction(_):
+                return jnp.zeros_like(r), jnp.asarray(False)
+
+            du, singular = jax.lax.cond(step, correction, no_correction, None)
+            status = RESULTS.where(singular, RESULTS.singular_tangent, status)
+            x, q = assembly.apply_increment(model, x, q, du)
+            dn = jnp.where(step, _increment_norm(model, du), dn)
+            return x, q, dn, it + jnp.where(step, 1, 0), done, status, hist
+
+        x, q, _, it, done, status, hist = jax.lax.while_loop(cond, body, init)
         status = RESULTS.where(done | (status != RESULTS.successful), status, RESULTS.newton_failed)
         return x, q, it, status, hist
+
+    def _line_search(self, model, x, q, lam, r, du):
+        """The increment to apply: ``du``, or ``alpha du`` from Crisfield's line search when it is switched on."""
+        if self.line_search_steps == 0:
+            return du
+        one = jnp.asarray(1.0, du.dtype)
+
+        def trial(alpha):
+            xt, qt = assembly.apply_increment(model, x, q, alpha * du)
+            return assembly.residual(model, xt, qt, lam)
+
+        # Crisfield's line search on the energy slope s(alpha) = du . r(alpha): s(0) = -du.K du < 0. Keep the full
+        # step unless the slope changed sign and grew past |s(0)| / 2; then regula falsi on s.
+        s0 = jnp.dot(du, r)
+        s1 = jnp.dot(du, trial(one))
+        need = jnp.isfinite(s1) & (s0 < 0.0) & (s1 > 0.5 * jnp.abs(s0))
+
+        def ls_cond(c):
+            k, need, *_ = c
+            return need & (k < self.line_search_steps)
+
+        def ls_body(c):
+            k, _, lo, s_lo, hi, s_hi, _ = c
+            a = jnp.clip(lo - s_lo * (hi - lo) / (s_hi - s_lo), lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+            s = jnp.dot(du, trial(a))
+            up = s > 0.0
+            lo, s_lo = jnp.where(up, lo, a), jnp.where(up, s_lo, s)
+            hi, s_hi = jnp.where(up, a, hi), jnp.where(up, s, s_hi)
+            need = jnp.isfinite(s) & (jnp.abs(s) > 0.5 * jnp.abs(s0))
+            return k + 1, need, lo, s_lo, hi, s_hi, a
+
+        zero = jnp.zeros_like(one)
+        *_, alpha = jax.lax.while_loop(ls_cond, ls_body, (jnp.asarray(0), need, zero, s0, one, s1, one))
+        return alpha * du
 
 
 def _solve_static(

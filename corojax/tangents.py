@@ -29,6 +29,14 @@ class AbstractTangent(eqx.Module):
     ) -> Float[Array, "12 12"]:
         raise NotImplementedError
 
+    def beam_force_and_tangent(
+        self, x: Float[Array, "2 3"], q: Float[Array, "2 4"], ref: beam.BeamReference, section: BeamSection
+    ) -> tuple[Float[Array, "12"], Float[Array, "12 12"]]:
+        """Element internal force (12,) and tangent (12, 12) together (Newton needs both at every state). This
+        default calls :func:`~corojax.elements.beam.internal_force` and :meth:`beam`; the built-in tangents
+        share the force's work."""
+        return beam.internal_force(x, q, ref, section), self.beam(x, q, ref, section)
+
 
 class CRFTangent(AbstractTangent):
     """Hand-derived consistent CRF tangent of eq. (9), ``K_GM - K_GR - K_GP`` (+ ``K_GH`` if ``geometric_H``).
@@ -43,6 +51,9 @@ class CRFTangent(AbstractTangent):
     def beam(self, x, q, ref, section):
         return beam.crf_tangent(x, q, ref, section, geometric_H=self.geometric_H)
 
+    def beam_force_and_tangent(self, x, q, ref, section):
+        return beam.crf_force_and_tangent(x, q, ref, section, geometric_H=self.geometric_H)
+
 
 class SymmetricCRFTangent(AbstractTangent):
     """Symmetrized CRF tangent (white paper, after eq. 9): exactly symmetric, slightly inexact."""
@@ -52,6 +63,9 @@ class SymmetricCRFTangent(AbstractTangent):
     def beam(self, x, q, ref, section):
         return beam.symmetric_crf_tangent(x, q, ref, section)
 
+    def beam_force_and_tangent(self, x, q, ref, section):
+        return beam.symmetric_crf_force_and_tangent(x, q, ref, section)
+
 
 class AutodiffTangent(AbstractTangent):
     """``jax.jacfwd`` of the element force: the exact derivative of the residual (quadratic Newton)."""
@@ -60,3 +74,6 @@ class AutodiffTangent(AbstractTangent):
 
     def beam(self, x, q, ref, section):
         return beam.autodiff_tangent(x, q, ref, section)
+
+    def beam_force_and_tangent(self, x, q, ref, section):
+        return beam.autodiff_force_and_tangent(x, q, ref, section)

@@ -51,8 +51,11 @@ __all__ = [
     "internal_force",
     "strain_energy",
     "crf_tangent",
+    "crf_force_and_tangent",
     "symmetric_crf_tangent",
+    "symmetric_crf_force_and_tangent",
     "autodiff_tangent",
+    "autodiff_force_and_tangent",
     "energy_gradient",
     "consistent_mass",
     "lumped_mass",
@@ -495,7 +498,14 @@ def _blockdiag(blocks):
 def crf_tangent(
     x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection, geometric_H: bool = False
 ) -> Matrix12:
-    """Hand-derived CRF tangent of eq. (9) in the dofs ``(dx, dphi node frame)`` (12, 12).
+    """Hand-derived CRF tangent of eq. (9) (12, 12): the second output of :func:`crf_force_and_tangent`."""
+    return crf_force_and_tangent(x, q, ref, section, geometric_H)[1]
+
+
+def crf_force_and_tangent(
+    x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection, geometric_H: bool = False
+) -> tuple[Vector12, Matrix12]:
+    """Internal force of eq. (7) (12,) and the hand-derived CRF tangent of eq. (9) in the dofs ``(dx, dphi node frame)`` (12, 12).
 
     ``K = R_alpha (K_GM - K_GR - K_GP [+ K_GH] + K_GN) R_alpha^T`` with ``K_GM = P^T H^T K_local H P``,
     ``K_GR = F_nm G``, ``K_GP = G^T F_n^T P``, ``K_GH = P^T L_H P`` (only when ``geometric_H``). ``K_GN =
@@ -529,11 +539,18 @@ def crf_tangent(
     K = _outer_sum(jnp.concatenate(left), jnp.concatenate(right))
     f = k.rotate(p[None, :])[0]
     z3 = jnp.zeros((3, 3), p.dtype)
-    return K + _blockdiag([z3, rot.skew(f[3:6]), z3, rot.skew(f[9:12])])
+    return f, K + _blockdiag([z3, rot.skew(f[3:6]), z3, rot.skew(f[9:12])])
 
 
 def symmetric_crf_tangent(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> Matrix12:
-    """Symmetrized CRF tangent (white paper, after eq. 9), made exactly symmetric.
+    """Symmetrized CRF tangent (12, 12): the second output of :func:`symmetric_crf_force_and_tangent`."""
+    return symmetric_crf_force_and_tangent(x, q, ref, section)[1]
+
+
+def symmetric_crf_force_and_tangent(
+    x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection
+) -> tuple[Vector12, Matrix12]:
+    """Internal force of eq. (7) (12,) and the symmetrized CRF tangent (white paper, after eq. 9), made exactly symmetric.
 
     ``K = R_alpha (K_GM - F_sy G - G^T F_sy^T P) R_alpha^T`` with ``F_sy = (F_nm + F_n) / 2``; the bracket is then
     replaced by its symmetric part (the paper's form is symmetric only up to O(force * strain) terms), so a
@@ -547,16 +564,26 @@ def symmetric_crf_tangent(x: Positions, q: Quaternions, ref: BeamReference, sect
     s = k.rotate(F_sy_rows) + k.rotate(k.p_transpose(F_sy_rows))  # a_i + b_i
     K = _outer_sum(jnp.concatenate([c[:, None] * U, -s]), jnp.concatenate([U, g]))
     # exactly symmetric: the material part already is; the symmetric part of the rest is taken here
-    return 0.5 * (K + K.T)
+    return k.rotate(p[None, :])[0], 0.5 * (K + K.T)
 
 
 def autodiff_tangent(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> Matrix12:
     """``jax.jacfwd`` of :func:`internal_force` with respect to the increments ``(dx, dphi)`` at zero (12, 12)."""
+    return autodiff_force_and_tangent(x, q, ref, section)[1]
+
+
+def autodiff_force_and_tangent(
+    x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection
+) -> tuple[Vector12, Matrix12]:
+    """Internal force (12,) and its ``jax.jacfwd`` in the increments ``(dx, dphi)`` at zero (12, 12), the force
+    computed once (as the primal of the forward-mode derivative)."""
 
     def force(du):
-        return internal_force(*apply_increment(x, q, du), ref, section)
+        f = internal_force(*apply_increment(x, q, du), ref, section)
+        return f, f
 
-    return jax.jacfwd(force)(jnp.zeros(12, dtype=x.dtype))
+    K, f = jax.jacfwd(force, has_aux=True)(jnp.zeros(12, dtype=x.dtype))
+    return f, K
 
 
 def energy_gradient(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> Vector12:
