@@ -8,7 +8,8 @@ repeated calls with new load values (no recompilation), Newton iterations, and t
 
 ``--breakdown N`` instead times the parts of one Newton iteration at one size, each as its own jitted call on a
 bent state (medians of ``--repeats`` calls): the residual, the element forces alone (no scatter), the tangent
-values (element tangents + assembly) and the element tangents alone, the linear solve with the default solver
+values (element tangents + assembly) and the element tangents alone, residual and tangent values together (one
+pass of the kernels: what each Newton pass evaluates), the linear solve with the default solver
 and with ``SparseDirect(refine=False)``, the state update; plus the compile time of the one-element force and
 tangent functions (``jax.jit(...).lower(...).compile()``).
 
@@ -83,6 +84,7 @@ def machine() -> dict:
 
 
 def run(n: int, tangent: str, repeats: int, structure: str, steps: int) -> dict:
+    load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
     model = build(n, 1.0, structure)
     t_build = time.perf_counter() - t0
@@ -118,6 +120,8 @@ def run(n: int, tangent: str, repeats: int, structure: str, steps: int) -> dict:
         "newton_iterations": it,
         "s_per_iteration": round(t_run / max(it, 1), 5),
         "max_deflection": float(np.max(np.abs(np.asarray(res.x[:, 2] - model.x0[:, 2])))),
+        "run_s_all": [round(t, 4) for t in times],
+        "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],  # before, after (shared cores)
     }
 
 
@@ -158,6 +162,7 @@ def breakdown(n: int, tangent: str, repeats: int, structure: str) -> dict:
 
     residual = eqx.filter_jit(assembly.residual)
     tangent_values = eqx.filter_jit(assembly.tangent_values)
+    residual_and_tangent = eqx.filter_jit(assembly.residual_and_tangent)
     forces = jax.jit(jax.vmap(beam.internal_force))
     element_tangents = jax.jit(jax.vmap(tan.beam))
     r = residual(model, x, q, lam)
@@ -167,6 +172,8 @@ def breakdown(n: int, tangent: str, repeats: int, structure: str) -> dict:
         "element_forces_s": _median_time(forces, (xe, qe, refs, secs), repeats),
         "tangent_values_s": _median_time(lambda *a: tangent_values(*a, tan), (model, x, q, lam), repeats),
         "element_tangents_s": _median_time(element_tangents, (xe, qe, refs, secs), repeats),
+        "residual_and_tangent_s": _median_time(
+            lambda *a: residual_and_tangent(*a, tan), (model, x, q, lam), repeats),  # what a Newton pass evaluates
     }
     pattern = model.dofs.pattern()
     for name, solver in (("solve_default_s", cj.linalg.default_solver()),

@@ -8,8 +8,24 @@ number of value sets. Every solver differentiates in ``values`` and ``rhs`` (rev
 matrix is singular, so that callers test ``~jnp.isfinite(x).all()``.
 
 - :class:`Dense`: scatter to ``(n, n)`` and LAPACK LU. float32 and float64.
-- :class:`SparseDirect`: KLU through klujax 0.5.3, with one symbolic analysis per pattern reused by every solve.
+- :class:`SparseDirect`: SuiteSparse KLU (the library klujax 0.5.3 ships, called directly), with one symbolic
+  analysis per pattern and the last factorization's pivot order reused by every solve.
 - :class:`AutoSolver` (:func:`default_solver`): Dense up to ``n = 120``, SparseDirect above.
+
+**Direct KLU calls** (this version). SparseDirect calls KLU's ``klu_analyze`` (once per pattern),
+``klu_refactor`` (numeric factorization with the pivot order of the last one; a fresh ``klu_factor`` when
+``klu_refactor`` fails, when the pivot ratio ``min|U_kk| / max|U_kk|`` falls 1000x below the fresh
+factorization's, or when the residual check below fails) and ``klu_solve`` / ``klu_tsolve`` through ``ctypes``
+from a ``jax.pure_callback`` (``vmap``: sequential over the batch), on CSC arrays made once per pattern. The
+diagonal shift, the residual check and the refinement run in the callback (NumPy, ``scipy.sparse`` products), so
+refinement is one more triangular solve, not a second factorization. Measured inside the compiled Newton loop of
+``benchmarks/statics_scaling.py`` at 1e5 elements (600,000 dofs, 11.4 M stored entries; 2 cores shared with
+other jobs, ``jax.profiler`` traces, 2026-12-13): the klujax FFI call took 0.63 s per solve plus 0.065 s for the
+residual check in XLA; the callback takes 0.36-0.44 s, of which ``klu_refactor`` 0.21-0.25 s, the residual
+product 0.033 s. klujax's Python module is no longer imported (its process-wide switches of ``jax_enable_x64``
+and the default platform do not happen); its extension module is only loaded for the KLU symbols it exports.
+The table below was measured with the previous implementation (the klujax FFI primitive per solve) and is kept
+for the comparison of the candidates.
 
 **Measured choice** (``benchmarks/linear_solvers.py --methods all --reps 7``; AMD EPYC, 2 vCPU,
 ``OPENBLAS_NUM_THREADS=1``, float64, CPU, jit with the index arrays as arguments; medians of 7 calls, methods timed
@@ -101,13 +117,12 @@ Dense at n = 6000 takes 9 s a solve. Findings, from the numbers and from klujax'
   240: 1.09 / 0.42, 480: 5.7 / 0.73, 960: 39 / 1.4; a single jitted call breaks even at n = 60-120, vmap over
   values at n = 60. Dense up to n = 120. (Beam chains are the sparsest case; denser patterns move it up.)
 
-**klujax** (LGPL-2.0-only; CPU only) is imported lazily, at the first ``SparseDirect.init``. Importing it sets
-``jax_enable_x64=True`` (kept: SparseDirect computes in float64, and ``corojax`` enables x64 anyway) and
-``jax_platform_name="cpu"`` for the whole process; the latter is restored right after the import. float32 values
-and rhs are accepted by SparseDirect, solved in float64 and returned as float32; Dense solves float32 natively.
-Other dtypes raise ``TypeError``. The symbolic analyses (O(n) memory each) are cached per distinct pattern for the
-life of the process, keyed by a digest of the index arrays: compiled programs hold their addresses. ``init`` also
-works inside ``jit`` on a traced pattern (a host callback looks the analysis up).
+**klujax** (LGPL-2.0-only; CPU only): only its extension module's file is loaded (``ctypes``), at the first
+``SparseDirect.init``; klujax's Python module is not imported. float32 values and rhs are accepted by
+SparseDirect, solved in float64 and returned as float32; Dense solves float32 natively. Other dtypes raise
+``TypeError``. The KLU data (CSC arrays, symbolic analysis, last numeric factorization: O(nnz of the factors)
+memory each) are kept per distinct pattern for the life of the process, keyed by a digest of the index arrays:
+compiled programs hold their keys. ``init`` also works inside ``jit`` on a traced pattern (a host callback looks the analysis up).
 """
 
 from __future__ import annotations

@@ -572,14 +572,50 @@ def autodiff_tangent(x: Positions, q: Quaternions, ref: BeamReference, section: 
     return autodiff_force_and_tangent(x, q, ref, section)[1]
 
 
+def _matrix_form_force(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> Vector12:
+    """:func:`internal_force` written with 3-vectors and dense 12x12 products (the white paper's form).
+
+    The same function (to rounding) and 3x slower to evaluate than the structured form, but ``jax.jacfwd`` of
+    it is 2x faster and compiles in half the time: vmapped over 1e5 elements 6.4 s vs 12.8 s per evaluation,
+    5.5 s vs 10.5 s to compile (``jax.jit(jax.vmap(...))`` on the bent comb of ``benchmarks/statics_scaling.py``,
+    2 cores, 2026-12-13): the hundreds of scalar intermediates of the structured form each become an ``(e, 12)``
+    array under it."""
+    chord = x[1] - x[0]
+    length = jnp.linalg.norm(chord)
+    e1 = chord / length
+    q_carried = jax.vmap(rot.quat_mul)(q, ref.q_offset)
+    e_y = jnp.zeros_like(chord).at[1].set(1.0)
+    y_nodes = jax.vmap(rot.quat_rotate, in_axes=(0, None))(q_carried, e_y)
+    e3 = jnp.cross(e1, y_nodes[0] + y_nodes[1])
+    n2 = jnp.dot(e3, e3)
+    e3 = e3 / jnp.sqrt(jnp.where(n2 > 0.0, n2, jnp.ones_like(n2)))
+    frame = jnp.stack([e1, jnp.cross(e3, e1), e3], axis=1)
+    q_frame_conj = rot.quat_conj(rot.matrix_to_quat(frame))
+    theta = jax.vmap(lambda qc: rot.quat_log(rot.quat_mul(q_frame_conj, qc)))(q_carried)
+    half = 0.5 * (length - ref.length)
+    zero = jnp.zeros_like(half)
+    d = jnp.concatenate([jnp.stack([-half, zero, zero]), theta[0], jnp.stack([half, zero, zero]), theta[1]])
+    dtype = frame.dtype
+    G = jnp.asarray(_G_HALF, dtype) + jnp.asarray(_G_INV_L, dtype) / length
+    eye3 = jnp.eye(3, dtype=dtype)
+    x_a = jnp.stack([-0.5 * length, jnp.zeros_like(length), jnp.zeros_like(length)])
+    S = jnp.concatenate([-rot.skew(x_a), eye3, rot.skew(x_a), eye3], axis=0)  # x_B = -x_A
+    P = jnp.eye(12, dtype=dtype) - S @ G
+    lam = jax.vmap(rot.Lambda)(theta)
+    H = _blockdiag([eye3, lam[0], eye3, lam[1]])
+    node_rotations = jax.vmap(rot.quat_to_matrix)(q)
+    R_alpha = _blockdiag([frame, node_rotations[0].T @ frame, frame, node_rotations[1].T @ frame])
+    return R_alpha @ (P.T @ (H.T @ (local_stiffness(ref, section) @ d)))
+
+
 def autodiff_force_and_tangent(
     x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection
 ) -> tuple[Vector12, Matrix12]:
     """Internal force (12,) and its ``jax.jacfwd`` in the increments ``(dx, dphi)`` at zero (12, 12), the force
-    computed once (as the primal of the forward-mode derivative)."""
+    computed once (as the primal of the forward-mode derivative), both through :func:`_matrix_form_force`."""
 
     def force(du):
-        f = internal_force(*apply_increment(x, q, du), ref, section)
+        f = _matrix_form_force(*apply_increment(x, q, du), ref, section)
         return f, f
 
     K, f = jax.jacfwd(force, has_aux=True)(jnp.zeros(12, dtype=x.dtype))
