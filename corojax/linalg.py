@@ -396,9 +396,20 @@ def _ptr(a: np.ndarray) -> int:
     return a.ctypes.data
 
 
+class _KLUNumeric:
+    """A numeric factorization slot: KLU's ``klu_common`` and the last factorization (NULL until the first)."""
+
+    def __init__(self, lib):
+        self.common = _KLUCommon()
+        lib.klu_defaults(ctypes.byref(self.common))
+        self.numeric = ctypes.c_void_p()
+        self.rcond_fresh = 0.0
+
+
 class _KLUFactors:
-    """KLU data of one pattern, alive for the life of the process: CSC arrays, symbolic analysis, and the last
-    numeric factorization (its pivot order is reused by ``klu_refactor``)."""
+    """KLU data of one pattern, alive for the life of the process: CSC arrays, the symbolic analysis (read-only
+    once made), and a pool of numeric factorizations, one per solve running at the same time (host callbacks of
+    several devices run concurrently); each keeps its last pivot order for ``klu_refactor``."""
 
     def __init__(self, rows: np.ndarray, cols: np.ndarray, n: int):
         lib = _klu_library()
@@ -412,38 +423,37 @@ class _KLUFactors:
         self.indptr = np.zeros(self.n + 1, dtype=np.int32)
         np.cumsum(np.bincount(c, minlength=self.n), out=self.indptr[1:])
         self.diag = np.nonzero(r == c)[0]
-        self.common = _KLUCommon()
-        lib.klu_defaults(ctypes.byref(self.common))
-        self.symbolic = lib.klu_analyze(self.n, _ptr(self.indptr), _ptr(self.indices), ctypes.byref(self.common))
+        common = _KLUCommon()
+        lib.klu_defaults(ctypes.byref(common))
+        self.symbolic = lib.klu_analyze(self.n, _ptr(self.indptr), _ptr(self.indices), ctypes.byref(common))
         if not self.symbolic:
-            raise RuntimeError(f"KLU analysis failed (status {self.common.status})")
-        self.numeric = ctypes.c_void_p()  # NULL until the first factorization
-        self.rcond_fresh = 0.0
-        self.lock = threading.Lock()
+            raise RuntimeError(f"KLU analysis failed (status {common.status})")
+        self._idle: list[_KLUNumeric] = []
+        self._pool_lock = threading.Lock()
 
-    def _factor(self, lib, ax: np.ndarray) -> bool:
+    def _factor(self, lib, slot: _KLUNumeric, ax: np.ndarray) -> bool:
         """Fresh factorization (new pivot order); False if KLU found the matrix singular."""
-        if self.numeric:
-            lib.klu_free_numeric(ctypes.byref(self.numeric), ctypes.byref(self.common))
-        self.numeric = ctypes.c_void_p(lib.klu_factor(_ptr(self.indptr), _ptr(self.indices), _ptr(ax),
-                                                      self.symbolic, ctypes.byref(self.common)))
-        if not self.numeric:
+        if slot.numeric:
+            lib.klu_free_numeric(ctypes.byref(slot.numeric), ctypes.byref(slot.common))
+        slot.numeric = ctypes.c_void_p(lib.klu_factor(_ptr(self.indptr), _ptr(self.indices), _ptr(ax),
+                                                      self.symbolic, ctypes.byref(slot.common)))
+        if not slot.numeric:
             return False
-        lib.klu_rcond(self.symbolic, self.numeric, ctypes.byref(self.common))
-        self.rcond_fresh = float(self.common.rcond)
+        lib.klu_rcond(self.symbolic, slot.numeric, ctypes.byref(slot.common))
+        slot.rcond_fresh = float(slot.common.rcond)
         return True
 
-    def _refactor(self, lib, ax: np.ndarray) -> bool:
-        """Numeric refactorization with the last pivot order; False when that order is no longer good for these
-        values (KLU fails, or the pivot ratio ``min|U_kk| / max|U_kk|`` fell 1000x below the fresh one's)."""
-        if not self.numeric:
+    def _refactor(self, lib, slot: _KLUNumeric, ax: np.ndarray) -> bool:
+        """Numeric refactorization with the slot's last pivot order; False when that order is no longer good for
+        these values (KLU fails, or the pivot ratio ``min|U_kk| / max|U_kk|`` fell 1000x below the fresh one's)."""
+        if not slot.numeric:
             return False
-        if not lib.klu_refactor(_ptr(self.indptr), _ptr(self.indices), _ptr(ax), self.symbolic, self.numeric,
-                                ctypes.byref(self.common)):
+        if not lib.klu_refactor(_ptr(self.indptr), _ptr(self.indices), _ptr(ax), self.symbolic, slot.numeric,
+                                ctypes.byref(slot.common)):
             return False
-        lib.klu_rcond(self.symbolic, self.numeric, ctypes.byref(self.common))
-        rc = float(self.common.rcond)
-        return np.isfinite(rc) and rc >= 1e-3 * self.rcond_fresh
+        lib.klu_rcond(self.symbolic, slot.numeric, ctypes.byref(slot.common))
+        rc = float(slot.common.rcond)
+        return np.isfinite(rc) and rc >= 1e-3 * slot.rcond_fresh
 
     def matvec(self, ax: np.ndarray, x: np.ndarray, transpose: bool) -> np.ndarray:
         """``A x`` (``A^T x``) with ``A`` in this CSC layout and values ``ax``."""
@@ -453,6 +463,15 @@ class _KLUFactors:
     def solve(self, values: np.ndarray, b: np.ndarray, transpose: bool, refine: bool, rtol: float | None):
         """Solve in float64 (see :class:`SparseDirect`); NaN where singular."""
         lib = _klu_library()
+        with self._pool_lock:
+            slot = self._idle.pop() if self._idle else _KLUNumeric(lib)
+        try:
+            return self._solve(lib, slot, values, b, transpose, refine, rtol)
+        finally:
+            with self._pool_lock:
+                self._idle.append(slot)
+
+    def _solve(self, lib, slot, values, b, transpose, refine, rtol):
         ax = np.ascontiguousarray(values if self.perm is None else values[self.perm], dtype=np.float64)
         b = np.asarray(b, dtype=np.float64)
         # move every diagonal entry one ulp away from zero (zeros to eps max|A|): see the module docstring
@@ -465,29 +484,27 @@ class _KLUFactors:
             away[zero] = _F64_EPS * big if big > 0 else 1.0
         shifted[self.diag] = away
         solve = lib.klu_tsolve if transpose else lib.klu_solve
+        common = ctypes.byref(slot.common)
         for attempt in range(2):
-            with self.lock:
-                fresh = not (attempt == 0 and self._refactor(lib, shifted))
-                if fresh and not self._factor(lib, shifted):
-                    return np.full(self.n, np.nan)
-                x = np.array(b, dtype=np.float64, copy=True)
-                solve(self.symbolic, self.numeric, self.n, 1, _ptr(x), ctypes.byref(self.common))
-                if refine:
-                    r = self.matvec(ax, x, transpose) - b
-                    dx = np.array(r, copy=True)
-                    solve(self.symbolic, self.numeric, self.n, 1, _ptr(dx), ctypes.byref(self.common))
-            if not refine:
-                r = self.matvec(ax, x, transpose) - b
-            # r (unshifted residual, before refinement) = -(shift) x is of the size of the LU's own rounding
+            fresh = not (attempt == 0 and self._refactor(lib, slot, shifted))
+            if fresh and not self._factor(lib, slot, shifted):
+                return np.full(self.n, np.nan)
+            x = np.array(b, dtype=np.float64, copy=True)
+            solve(self.symbolic, slot.numeric, self.n, 1, _ptr(x), common)
+            # unshifted residual, before refinement: r = -(shift) x is of the size of the LU's own rounding
             # residual, so it tells singular from regular as well
+            r = self.matvec(ax, x, transpose) - b
             res = float(np.max(np.abs(r))) if r.size else 0.0
             scale = float(np.max(np.abs(b))) if b.size else 0.0
             good = rtol is None or res <= rtol * scale  # NaN residual -> False
             if good or fresh:
                 break  # else: the reused pivot order may be what failed; retry with a fresh factorization
+        if not good:
+            return np.full(self.n, np.nan)
         if refine:
-            x = x - dx
-        return x if good else np.full(self.n, np.nan)
+            solve(self.symbolic, slot.numeric, self.n, 1, _ptr(r), common)
+            x = x - r
+        return x
 
 
 # One set of KLU data per distinct pattern, alive for the life of the process (compiled programs hold its key).

@@ -443,3 +443,51 @@ def test_for_newton_variants():
     assert dense.for_newton() is dense
     auto = la.AutoSolver(threshold=50).for_newton()
     assert auto.threshold == 50 and auto.sparse.refine is False and auto.dense == la.Dense()
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Reuse of KLU's pivot order (klu_refactor) and concurrent solves
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def test_a_pivot_order_that_no_longer_fits_is_replaced():
+    # the first matrix is diagonally dominant (no pivoting); the second one needs the off-diagonal pivots (its
+    # diagonal is tiny): refactoring it with the first pivot order would lose every digit
+    n = 40
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    pattern, slots = la.SparsityPattern.from_entries(i.ravel(), j.ravel(), n)
+    rng = np.random.default_rng(5)
+    a1 = 10.0 * np.eye(n) + rng.uniform(-0.1, 0.1, (n, n))
+    a2 = np.fliplr(10.0 * np.eye(n)) + rng.uniform(-0.1, 0.1, (n, n))
+    np.fill_diagonal(a2, 1e-12)
+    to_values = lambda a: jax.ops.segment_sum(jnp.asarray(a.ravel()), jnp.asarray(slots), pattern.nnz)  # noqa: E731
+    b = jnp.asarray(rng.standard_normal(n))
+    S = la.SparseDirect(refine=False)
+    state = S.init(pattern)
+    solve = jax.jit(S.solve)
+    for a in (a1, a2, a1, a2):
+        assert rel(solve(state, to_values(a), b), np.linalg.solve(a, np.asarray(b))) < 1e-10
+
+
+def test_concurrent_solves_of_one_pattern_do_not_interfere():
+    import threading  # noqa: PLC0415
+
+    pattern, values, dense = assemble(600, nonsym=True)
+    b = jnp.asarray(np.random.default_rng(1).standard_normal(600))
+    S = la.SparseDirect()
+    state = S.init(pattern)
+    solve = jax.jit(S.solve)
+    x_ref = np.linalg.solve(dense, np.asarray(b))
+    results = {}
+
+    def work(k):
+        results[k] = [solve(state, (k + 1.0) * values, b) for _ in range(6)]
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for k, xs in results.items():
+        for x in xs:
+            assert rel(x, x_ref / (k + 1.0)) < 1e-10
