@@ -72,7 +72,7 @@ Dense at n = 6000 takes 9 s a solve. Findings, from the numbers and from klujax'
   slowness (5-8x) comes only from the Python wrapper, which lexsorts the indices in XLA on every call (2-2.5x
   slower even inside a compiled loop, where the sort is loop-invariant); pre-sorting the pattern does not help,
   the sort runs regardless. The C++
-  side converts COO to CSC itself and does not need sorted input. So SparseDirect binds
+  side converts COO to CSC itself and does not need sorted input. So the previous SparseDirect bound
   ``klujax.solve_with_symbol_f64`` / ``tsolve_with_symbol_f64`` directly (klujax 0.5.x internals, checked at
   import) with the pattern kept in CSC order. The split ``factor`` / ``solve_with_numeric`` / ``free_numeric`` path
   (one factorization for several solves) was rejected: its allocation effect breaks ``jax.checkpoint``
