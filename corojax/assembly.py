@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from . import rotations as rot
@@ -32,6 +33,8 @@ __all__ = [
     "weight",
     "residual",
     "tangent_values",
+    "residual_and_tangent",
+    "beam_block_values",
     "apply_increment",
     "expand_free",
 ]
@@ -65,11 +68,17 @@ def solid_forces(model: Model, x: Positions) -> tuple[Array, ...]:
 
 def internal_force(model: Model, x: Positions, q: Quaternions) -> Float[Array, " dofs"]:
     """Assembled internal force on all ``6 n_nodes`` dofs (world forces, node-frame moments)."""
-    f = jnp.zeros(model.dofs.n_dofs, x.dtype)
-    if model.beams is not None:
-        f = f.at[model.dofs.beam_dofs.array.reshape(-1)].add(beam_forces(model, x, q).reshape(-1))
-    for dofs, fe in zip(model.dofs.solid_dofs, solid_forces(model, x)):
-        f = f.at[dofs.array.reshape(-1)].add(fe.reshape(-1))
+    fe = beam_forces(model, x, q) if model.beams is not None else None
+    return _assemble_forces(model, fe, solid_forces(model, x))
+
+
+def _assemble_forces(model: Model, fe, fs: tuple) -> Float[Array, " dofs"]:
+    """Beam forces ``fe`` ``(e, 12)`` (or None) and solid group forces ``fs`` scattered onto all dofs."""
+    f = jnp.zeros(model.dofs.n_dofs, model.x0.dtype)
+    if fe is not None:
+        f = f.at[model.dofs.beam_dofs.array.reshape(-1)].add(fe.reshape(-1))
+    for dofs, fg in zip(model.dofs.solid_dofs, fs):
+        f = f.at[dofs.array.reshape(-1)].add(fg.reshape(-1))
     return f
 
 
@@ -114,21 +123,54 @@ def tangent_values(
     model: Model, x: Positions, q: Quaternions, load_factor, tangent: AbstractTangent
 ) -> Float[Array, " nnz"]:
     """Values of the free-dof tangent ``d r / d(dx, dphi)`` on ``model.dofs.pattern()``."""
-    d = model.dofs
-    nnz = d.pattern_rows.array.shape[0]
-    values = jnp.zeros((nnz,), x.dtype)
+    Ke = None
     if model.beams is not None:
         xe, qe = _beam_state(model, x, q)
         Ke = jax.vmap(tangent.beam)(xe, qe, model.beams.reference, model.beams.section)
-        values = values + jax.ops.segment_sum(
-            Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
-        )
+    return _tangent_values(model, x, q, load_factor, Ke, tangent)
+
+
+def residual_and_tangent(
+    model: Model, x: Positions, q: Quaternions, load_factor, tangent: AbstractTangent
+) -> tuple[Float[Array, " free"], Float[Array, " nnz"]]:
+    """:func:`residual` and :func:`tangent_values` from one pass of the beam kernels
+    (``tangent.beam_force_and_tangent``): one copy of them in a compiled Newton loop."""
+    fe = Ke = None
+    if model.beams is not None:
+        xe, qe = _beam_state(model, x, q)
+        fe, Ke = jax.vmap(tangent.beam_force_and_tangent)(xe, qe, model.beams.reference, model.beams.section)
+    r = _assemble_forces(model, fe, solid_forces(model, x)) - external_force(model, q, load_factor)
+    return r[model.dofs.free.array], _tangent_values(model, x, q, load_factor, Ke, tangent)
+
+
+def _tangent_values(model: Model, x, q, load_factor, Ke, tangent: AbstractTangent) -> Float[Array, " nnz"]:
+    """Beam element matrices ``Ke`` ``(e, 12, 12)`` (or None), the solid groups' tangents and the load stiffness
+    of the dead moments, on the free-dof pattern."""
+    d = model.dofs
+    nnz = d.pattern_rows.array.shape[0]
+    values = beam_block_values(model, Ke) if Ke is not None else jnp.zeros((nnz,), x.dtype)
     for g, entries, slots in zip(model.solids, d.solid_entries, d.solid_slots):
-        Ke = jax.vmap(lambda xe, X0e, mat: tangent.solid(g.element, xe, X0e, mat))(*_solid_state(model, g, x), g.material)
-        values = values + jax.ops.segment_sum(Ke.reshape(-1)[entries.array], jnp.asarray(slots.array), num_segments=nnz)
+        Ks = jax.vmap(lambda xe, X0e, mat: tangent.solid(g.element, xe, X0e, mat))(*_solid_state(model, g, x), g.material)
+        values = values + jax.ops.segment_sum(Ks.reshape(-1)[entries.array], jnp.asarray(slots.array), num_segments=nnz)
     m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
     K_load = -load_factor * jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)
     return values.at[d.node_rot_slots.array].add(K_load.reshape(-1)[d.node_rot_entries.array])
+
+
+def _beam_slot_map(dofs) -> np.ndarray:
+    """``(144 e,)`` slot in the sparsity pattern of every entry of every element matrix; ``nnz`` (out of range,
+    dropped) where its row or column is fixed. NumPy at trace time (static topology)."""
+    nnz = dofs.pattern_rows.array.shape[0]
+    slot_map = np.full(dofs.beam_dofs.array.shape[0] * 144, nnz, dtype=np.int32)
+    slot_map[dofs.beam_entries.array] = dofs.beam_slots.array
+    return slot_map
+
+
+def beam_block_values(model: Model, Ke: Float[Array, "e 12 12"]) -> Float[Array, " nnz"]:
+    """Element matrices ``(e, 12, 12)`` (element dofs) assembled on the free-dof pattern, ``(nnz,)``: one
+    scatter-add of all ``144 e`` entries, those on fixed dofs dropped."""
+    nnz = model.dofs.pattern_rows.array.shape[0]
+    return jnp.zeros((nnz,), Ke.dtype).at[_beam_slot_map(model.dofs)].add(Ke.reshape(-1), mode="drop")
 
 
 def expand_free(model: Model, du_free: Float[Array, " free"]) -> Float[Array, "nodes 6"]:
