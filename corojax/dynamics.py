@@ -167,6 +167,14 @@ class RayleighDamping(eqx.Module):
     stiffness: float = 0.0
 
 
+def _may_be_nonzero(c) -> bool:
+    """False only for a concrete zero: a traced damping coefficient (``jax.grad``/``vmap`` over it) keeps its term."""
+    try:
+        return bool(c != 0.0)
+    except jax.errors.ConcretizationTypeError:
+        return True
+
+
 def _apply(x, q, du):
     """``x + dx``, ``q exp(dphi)`` for ``du`` of shape ``(k, 6)``."""
     return x + du[:, :3], jax.vmap(lambda qi, p: rot.quat_mul(qi, rot.quat_exp(p)))(q, du[:, 3:])
@@ -345,9 +353,9 @@ class _Physics(eqx.Module):
         if self.damping is None:
             return None
         f = jnp.zeros((model.n_nodes, 6), x.dtype)
-        if self.damping.mass != 0.0:
+        if _may_be_nonzero(self.damping.mass):
             f = f + self.damping.mass * self.momenta(model, x, q, v, w)
-        if self.damping.stiffness != 0.0 and model.beams is not None:
+        if _may_be_nonzero(self.damping.stiffness) and model.beams is not None:
             xe, qe, ve, we = _beam_state(model, x, q, v, w)
             fe = jax.vmap(_stiffness_damping_element, in_axes=(0, 0, 0, 0, 0, 0, None))(
                 xe, qe, ve, we, model.beams.reference, model.beams.section, self.damping.stiffness

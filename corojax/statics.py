@@ -15,6 +15,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from . import assembly
+from .implicit import equilibrium
 from .linalg import AbstractLinearSolver, default_solver
 from .model import Model
 from .tangents import AbstractTangent, AutodiffTangent
@@ -226,6 +227,9 @@ def _solve_static(
     line_search_steps: int,
 ) -> StaticResult:
     dtype = model.x0.dtype
+    # Newton runs without derivatives; the result is made differentiable at the end (implicit function theorem)
+    model_in = model
+    model = jax.lax.stop_gradient(model)
     # Newton corrections need no refined solves: the residual decides convergence (``for_newton``)
     newton = _Newton(tangent, linear_solver.for_newton(), tol, increment_tol, max_iterations, line_search_steps)
     solver_state = linear_solver.init(model.dofs.pattern())
@@ -267,6 +271,8 @@ def _solve_static(
     # the status of the first level that failed (successful if none did)
     first_fail = jnp.argmin(reached)
     status = RESULTS.where(jnp.all(reached), RESULTS.successful, jax.tree.map(lambda s: s[first_fail], statuses))
+    x, q = equilibrium(model_in, x, q, lam, linear_solver)
+    xs, qs = _path_equilibria(model_in, xs, qs, lams, linear_solver)
     return StaticResult(
         x=x,
         q=q,
@@ -278,6 +284,11 @@ def _solve_static(
         status=status,
         path=StaticPath(load_factor=lams, x=xs, q=qs),
     )
+
+
+def _path_equilibria(model: Model, xs, qs, load_factors, linear_solver):
+    """:func:`~corojax.implicit.equilibrium` of every row of a path (each at its own, fixed load factor)."""
+    return jax.vmap(equilibrium, in_axes=(None, 0, 0, 0, None))(model, xs, qs, load_factors, linear_solver)
 
 
 _solve_static_jit = eqx.filter_jit(_solve_static)
@@ -323,6 +334,22 @@ def solve_static(
       failure is only reported in ``status`` (use this under ``vmap``).
 
     **Returns:** a :class:`StaticResult`.
+
+    **Derivatives.** ``res.x``, ``res.q`` and every row of ``res.path.x``, ``res.path.q`` are differentiable
+    (``jax.grad``, ``jacrev``, ``jvp``, ``jacfwd``, under ``vmap`` and ``jit``) with respect to every float leaf
+    of ``model``, by implicit differentiation at the converged equilibrium (:mod:`corojax.implicit`): Newton
+    itself runs on ``jax.lax.stop_gradient(model)`` and is never differentiated; a reverse-mode gradient costs
+    one assembly of the exact (autodiff) tangent and one transposed solve with ``linear_solver``, whatever
+    ``tangent`` Newton used. The values are identical to an undifferentiated solve. Reach parameters either by
+    building the Scene from traced values inside the differentiated function (section constants, e.g.
+    ``BeamSection.rectangle(E=E, width=w, ...)``, node coordinates, loads, support positions), or through the
+    leaves of a built Model (``eqx.tree_at``): ``beams.section.{E, G, A, Iy, Iz, J, density}`` ``(e,)``,
+    ``force``, ``moment`` ``(n, 3)``, ``gravity`` ``(3,)``, ``point_mass``, ``beams.reference.{length,
+    q_offset}`` (rest geometry), ``x0`` / ``q0`` at supported dofs (a prescribed support displacement /
+    rotation; at free dofs they are only Newton's starting point and have zero derivative). ``load_factor``,
+    ``path.load_factor`` and the counters are not differentiated. Derivatives are first order, of the
+    equilibrium that was found at its (fixed) load factor, NaN where its tangent is singular, and meaningful
+    only where ``converged``.
     """
     if not isinstance(model, Model):
         raise ValueError(f"solve_static expects a Model from Scene.build(), got {type(model).__name__}")
@@ -402,11 +429,13 @@ def _arc_length(
     max_load_factor: float | None,
 ) -> ArcLengthPath:
     dtype = model.x0.dtype
+    model_in = model
+    model = jax.lax.stop_gradient(model)
     state = linear_solver.init(model.dofs.pattern())
     mask = _translation_mask(model)
     free = model.dofs.free.array
     force_scale = _force_scale(model)
-    ds = jnp.asarray(ds, dtype)
+    ds = jax.lax.stop_gradient(jnp.asarray(ds, dtype))  # the path parameter is not differentiated
     ds_min, ds_max = ds * ds_min_factor, ds * ds_max_factor
 
     def solve_two(x, q, lam, r):
@@ -496,6 +525,7 @@ def _arc_length(
     lams, xs, qs, oks, iters, dss, statuses, failed = out
     first_fail = jnp.argmax(failed)
     status = RESULTS.where(jnp.any(failed), jax.tree.map(lambda s: s[first_fail], statuses), RESULTS.successful)
+    xs, qs = _path_equilibria(model_in, xs, qs, lams, linear_solver)
     return ArcLengthPath(
         load_factor=lams, x=xs, q=qs, converged=oks, iterations=iters, arc_length=dss, n_steps=carry[6], status=status
     )
@@ -539,6 +569,12 @@ def arc_length(
     (the increment norm includes ``|dlam|``); ``max_load_factor`` (stop once ``|lam|`` reaches it); ``throw``.
 
     **Returns:** an :class:`ArcLengthPath`.
+
+    **Derivatives.** Every row of ``path.x``, ``path.q`` is differentiable with respect to the model's float
+    leaves at its own, fixed load factor (the equilibrium through that row's ``load_factor``, by implicit
+    differentiation as in :func:`solve_static`); ``load_factor`` and ``ds`` are not differentiated (derivatives
+    at fixed arc length, which chain every step to the previous one, are not provided). The derivative grows
+    without bound toward a limit point, where the tangent is singular (NaN there).
     """
     if not isinstance(model, Model):
         raise ValueError(f"arc_length expects a Model from Scene.build(), got {type(model).__name__}")

@@ -1,0 +1,101 @@
+"""Implicit differentiation of static equilibria: exact first derivatives without differentiating Newton.
+
+An equilibrium ``(x*, q*)`` solves ``r(x*, q*; theta) = 0`` on the free dofs, where ``theta`` is every float leaf of
+the :class:`~corojax.model.Model` (section constants, reference geometry, supports, loads). Near ``(x*, q*)`` write
+the state in the increment coordinates of ``design.md``,
+
+    x = xb(theta) + dx,    q = qb(theta) exp(dphi)          (dphi in node axes, only on free dofs)
+
+with the base state ``(xb, qb)`` equal to ``(x*, q*)`` at the solved ``theta``, except that supported dofs follow
+the model: fixed translations are ``x* + (x0(theta) - x0*)``; nodes with a fixed rotation dof carry
+``q0(theta) q0*^-1 q*`` (a support that turns turns the node with it; a hinge keeps its free angle). The implicit
+function theorem gives the derivative of the increment ``u = (dx, dphi)`` at ``u = 0``,
+
+    du/dtheta = -K^-1 dr/dtheta,     K = dr/du   (the EXACT tangent: AutodiffTangent + load stiffness),
+
+whatever tangent Newton used, and the state derivative follows from the chain rule through ``xb, qb`` and the
+increment map. :func:`equilibrium` wraps this as a ``jax.custom_jvp`` whose primal is the identity on ``(x*, q*)``:
+the values are bit-identical to the solve and cost nothing extra when nothing is differentiated. Its tangent rule
+is linear in the parameter tangents (a JVP of the residual, one ``lax.custom_linear_solve`` with ``K`` through the
+model's linear solver, a JVP of the state map), so JAX transposes it for reverse mode: ``jax.grad``/``jacrev`` cost
+one residual VJP plus one transposed solve with ``K`` (and one assembly of ``K``); ``jax.jvp``/``jacfwd`` one
+solve per tangent. ``vmap`` and ``jit`` compose with both.
+
+Limits: first derivatives only (``K`` enters as a constant, so second derivatives miss its variation); the load
+factor ``lam`` is held fixed (it is not a function of ``theta``); the derivative is that of the equilibrium that
+was found, valid where ``K`` is regular (it is NaN at a singular tangent: limit points, bifurcations); it is
+meaningful only for states that converged (``result.status``).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from . import assembly
+from . import rotations as rot
+from .linalg import AbstractLinearSolver
+from .model import Model
+from .tangents import AutodiffTangent
+
+__all__ = ["equilibrium"]
+
+
+def _base_state(model: Model, x_star, q_star, x0_star, q0_star):
+    """State with the supported dofs following ``model.x0, model.q0`` (equal to ``(x*, q*)`` when ``model`` is the
+    solved one): fixed translations shift with ``x0``, nodes with a fixed rotation dof are turned by
+    ``q0 q0*^-1`` (module docstring)."""
+    fixed = model.dofs.global_to_free.array.reshape(model.n_nodes, 6) < 0
+    x = x_star + jnp.asarray(fixed[:, :3], model.dtype) * (model.x0 - x0_star)
+    turned = np.nonzero(fixed[:, 3:].any(axis=1))[0]
+    q = q_star
+    if turned.size:
+        turn = jax.vmap(lambda a, b: rot.quat_mul(a, rot.quat_conj(b)))(model.q0[turned], q0_star[turned])
+        q = q.at[turned].set(jax.vmap(rot.quat_mul)(turn, q_star[turned]))
+    return x, q
+
+
+@jax.custom_jvp
+def equilibrium(
+    model: Model,
+    x: Float[Array, "nodes 3"],
+    q: Float[Array, "nodes 4"],
+    load_factor: Float[Array, ""],
+    linear_solver: AbstractLinearSolver,
+) -> tuple[Float[Array, "nodes 3"], Float[Array, "nodes 4"]]:
+    """``(x, q)`` unchanged, differentiable in ``model`` by the implicit function theorem (module docstring).
+
+    **Arguments:**
+    - ``model``: the model whose float leaves carry the derivatives.
+    - ``x`` ``(n_nodes, 3)``, ``q`` ``(n_nodes, 4)``: an equilibrium of ``model`` at ``load_factor`` (computed
+      without derivatives, e.g. by Newton on ``jax.lax.stop_gradient(model)``); their own tangents are ignored.
+    - ``load_factor``: scalar load factor of that equilibrium (held fixed).
+    - ``linear_solver``: solves the tangent system (its ``init`` state is made here).
+
+    **Returns:** ``(x, q)``, the same values.
+    """
+    return x, q
+
+
+@equilibrium.defjvp
+def _equilibrium_jvp(primals, tangents):
+    model, x_star, q_star, lam, linear_solver = primals
+    dmodel = tangents[0]
+    dtype = model.dtype
+    du0 = jnp.zeros((model.dofs.n_free,), dtype)
+
+    def state(m, du):
+        xb, qb = _base_state(m, x_star, q_star, model.x0, model.q0)
+        return assembly.apply_increment(m, xb, qb, du)
+
+    def residual(m):
+        return assembly.residual(m, *state(m, du0), lam)
+
+    _, dr = jax.jvp(residual, (model,), (dmodel,))
+    K = assembly.tangent_values(model, x_star, q_star, lam, AutodiffTangent())
+    solver_state = linear_solver.init(model.dofs.pattern())
+    du = -linear_solver.solve(solver_state, K, dr)
+    _, (dx, dq) = jax.jvp(state, (model, du0), (dmodel, du))
+    return (x_star, q_star), (dx, dq)
