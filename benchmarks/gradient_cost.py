@@ -12,7 +12,8 @@ its length). For each size: solve once, then time at the converged state, each a
   tangent, the residual's linearization, one transposed solve with the default solver (with refinement), the
   residual's VJP. This is what ``jax.grad`` of a function of ``solve_static`` adds to the solve;
 - ``implicit_jvp``: one forward-mode direction (all ``E`` scaled together), what ``jax.jvp`` adds;
-- ``solve``: the whole ``solve_static`` (for scale).
+- ``solve``: the whole ``solve_static`` (for scale; divided by its Newton iterations it gives the cost of an
+  iteration inside the compiled loop, without a call's dispatch: ``implicit_grad_over_iteration_in_solve``).
 
     python benchmarks/gradient_cost.py [--sizes 10 100 1000] [--repeats 7] [--tangent autodiff|crf] [--out FILE]
 
@@ -114,6 +115,8 @@ def measure(n: int, repeats: int, tangent) -> dict:
         "implicit_grad_over_iteration": med["implicit_grad"] / it,
         "implicit_jvp_over_iteration": med["implicit_jvp"] / it,
         "solve_over_iteration": med["solve"] / it,
+        # the iterations inside the compiled solve run without a call's dispatch: the stricter comparison
+        "implicit_grad_over_iteration_in_solve": med["implicit_grad"] / (med["solve"] / int(res.iterations.sum())),
         "compile_s": compile_s,
         "first_solve_s": first_solve,
     }
