@@ -1,0 +1,25 @@
+"""The notebooks run top to bottom and their own checks pass (their code cells are executed in one namespace,
+headless, from the notebooks folder; no Jupyter needed). Each takes a few minutes, mostly compilation."""
+
+import json
+import pathlib
+
+import pytest
+
+NOTEBOOKS = sorted((pathlib.Path(__file__).parents[1] / "notebooks").glob("*.ipynb"))
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_notebook_runs(path, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    monkeypatch.chdir(path.parent)
+    cells = json.loads(path.read_text())["cells"]
+    scope = {"__name__": "__main__"}
+    for k, cell in enumerate(cells):
+        if cell["cell_type"] == "code":
+            exec(compile("".join(cell["source"]), f"{path.name}[cell {k}]", "exec"), scope)
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
