@@ -17,10 +17,8 @@ whole batch; throughput = batch / wall time of the slowest process (the solve ca
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import socket
 import statistics
 import subprocess
@@ -30,19 +28,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # this checkout's corojax
 
-
-def machine() -> dict:
-    import jax  # noqa: PLC0415
-
-    return {
-        "machine": platform.machine(),
-        "processor": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "load_average": os.getloadavg(),
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
+from _common import emit, machine  # noqa: E402
 
 
 def loads(size: int):
@@ -172,12 +158,7 @@ def main() -> None:
     report = {"benchmark": "batch_throughput", "machine": machine(), "rows": batch_vs_loop(args.sizes, args.repeats, args.steps)}
     if args.scaling_batch:
         report["scaling"] = scaling(args.scaling_batch, args.steps, args.repeats)
-    text = json.dumps(report, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out + ".tmp", "w") as f:
-            f.write(text)
-        os.replace(args.out + ".tmp", args.out)
+    emit(report, args.out)
     if args.plot:
         plot(report["rows"], args.plot)
 

@@ -20,33 +20,19 @@ Prints machine-tagged JSON (and writes it to ``--out``); ``--plot`` writes a log
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import statistics
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import diffrax  # noqa: E402
-import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import corojax as cj  # noqa: E402
-
-
-def machine() -> dict:
-    return {
-        "machine": platform.machine(),
-        "processor": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "diffrax": diffrax.__version__,
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
+from _common import emit, machine  # noqa: E402
 
 
 def _diffrax(solver, rtol: float, atol_factor: float) -> cj.Diffrax:
@@ -151,7 +137,7 @@ def main():
 
     report = {
         "benchmark": "dynamics_accuracy",
-        **machine(),
+        **machine(diffrax=diffrax.__version__),
         "scene": f"flexible_pendulum(n={args.n}), {args.mass} mass, undamped",
         "t_end": args.t_end,
         "saved_rows": args.rows,
@@ -164,11 +150,7 @@ def main():
                  "for HHT and Midpoint, steps = t_end / dt and newton_iterations count the Newton iterations.",
         "rows": rows,
     }
-    text = json.dumps(report, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text)
+    emit(report, args.out)
     if args.plot:
         import matplotlib
 

@@ -38,12 +38,13 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import corojax as cj  # noqa: E402
+from _common import emit, machine  # noqa: E402
 from corojax import assembly  # noqa: E402
 from corojax.implicit import equilibrium  # noqa: E402
 from corojax.linalg import default_solver  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from statics_scaling import build, machine  # noqa: E402
+from statics_scaling import build  # noqa: E402
 
 TANGENTS = {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent()}
 
@@ -140,11 +141,7 @@ def main() -> None:
         "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
         "results": rows,
     }
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+    emit(out, args.out)
 
 
 if __name__ == "__main__":

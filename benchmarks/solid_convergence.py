@@ -15,10 +15,7 @@ Prints machine-tagged JSON (and writes it to ``--out``).
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -30,6 +27,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import corojax as cj  # noqa: E402
+from _common import emit, machine  # noqa: E402
 
 CELLS = {"Tetra4": "tetra", "Tetra10": "tetra10", "Hexa8": "hexahedron", "Hexa20": "hexahedron20"}
 E, NU, LENGTH, WIDTH = 1.0e3, 0.3, 10.0, 1.0
@@ -72,18 +70,6 @@ def run_case(cell: str, n: int, repeats: int) -> dict:
     }
 
 
-def machine() -> dict:
-    return {
-        "machine": platform.machine(),
-        "processor": platform.processor() or platform.machine(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "devices": [str(d) for d in jax.devices()],
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "load_average": os.getloadavg()[0],
-    }
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3])
@@ -110,11 +96,7 @@ def main():
                   "euler_bernoulli": eb, "timoshenko": timo},
         "results": table,
     }
-    text = json.dumps(out, indent=1)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text)
+    emit(out, args.out, indent=1)
 
 
 if __name__ == "__main__":

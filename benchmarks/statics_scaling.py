@@ -19,10 +19,7 @@ Prints machine-tagged JSON (and writes it to ``--out``).
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -36,6 +33,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import corojax as cj  # noqa: E402
+from _common import emit, machine  # noqa: E402
 
 TANGENTS = {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}
 
@@ -70,17 +68,6 @@ def build(n: int, load_scale: float, structure: str = "comb"):
             sc.fix(int(ids[0, j]))
             sc.add_load(int(ids[m, j]), force=(0.0, 0.0, -load_scale * 0.1 * 3.0 * EI / m**2))
     return sc.build()
-
-
-def machine() -> dict:
-    return {
-        "machine": platform.machine(),
-        "processor": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
 
 
 def run(n: int, tangent: str, repeats: int, structure: str, steps: int) -> dict:
@@ -214,11 +201,7 @@ def main():
     if args.breakdown is not None:
         report = {"benchmark": "statics_scaling_breakdown", **machine(),
                   **breakdown(args.breakdown, args.tangent, args.repeats, args.structure)}
-        text = json.dumps(report, indent=2)
-        print(text)
-        if args.out:
-            with open(args.out, "w") as fh:
-                fh.write(text)
+        emit(report, args.out)
         return
     rows = [run(n, args.tangent, args.repeats, args.structure, args.steps) for n in args.sizes]
     big = [r for r in rows if r["elements"] >= 1000]
@@ -226,11 +209,7 @@ def main():
     if len(big) >= 2:
         exponent = float(np.polyfit(np.log([r["elements"] for r in big]), np.log([r["s_per_iteration"] for r in big]), 1)[0])
     report = {"benchmark": "statics_scaling", **machine(), "rows": rows, "growth_exponent_per_iteration_N>=1000": exponent}
-    text = json.dumps(report, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text)
+    emit(report, args.out)
     if args.plot:
         import matplotlib
 

@@ -17,7 +17,6 @@ Prints machine-tagged JSON (relative errors, compile and run times).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -31,9 +30,9 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import corojax as cj  # noqa: E402
+from _common import emit, machine  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from statics_scaling import machine  # noqa: E402
 
 N_ELEMENTS, LENGTH, ROWS, T_END, DT = 4, 1.0, 100, 0.5, 1e-3
 NAMES = ("E", "rayleigh_mass", "rayleigh_stiffness", "angle")
@@ -96,11 +95,7 @@ def main() -> None:
         "relative_difference_forward_vs_reverse": dict(zip(NAMES, (np.abs(forward - grad) / np.abs(grad)).tolist())),
         "first_call_s": {"reverse": first_reverse, "forward": first_forward},
     }
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+    emit(out, args.out)
 
 
 if __name__ == "__main__":
