@@ -558,6 +558,26 @@ class HHT(AbstractIntegrator):
         return _hht_run(self, model, physics, load, dt, n_save, save_every, linear_solver)
 
 
+
+def _newton_correction(model, solver, solver_state, x, q, r, dn, it, values, done, bad):
+    """One Newton correction of a time step, ``du = -K^-1 r`` with ``K = values()``, skipped (under ``lax.cond``)
+    once ``done`` or when the residual is not finite (``bad``). Returns ``x, q, |du|, iterations, status``."""
+
+    def correct(_):
+        du = solver.solve(solver_state, values(), -r)
+        singular = ~jnp.all(jnp.isfinite(du))
+        du = jnp.where(singular, jnp.zeros_like(du), du)
+        xn, qn = assembly.apply_increment(model, x, q, du)
+        return xn, qn, _increment_norm(model, du), singular
+
+    def keep(_):
+        return x, q, dn, jnp.asarray(False)
+
+    xn, qn, dn, singular = jax.lax.cond(done | bad, keep, correct, None)
+    status = RESULTS.where(bad, RESULTS.nonfinite_residual, RESULTS.successful)
+    status = RESULTS.where(singular, RESULTS.singular_tangent, status)
+    return xn, qn, dn, it + jnp.where(done | bad, 0, 1), status
+
 def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, save_every, linear_solver):
     dtype = model.dtype
     alpha, beta, gamma = hht.alpha, hht.beta, hht.gamma
@@ -688,22 +708,12 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             bad = ~jnp.isfinite(rnorm)
             done = (it > 0) & _converged(rnorm, dn, scale, tol, increment_tol) & ~bad
 
-            def correct(_):
-                values = (1.0 + alpha) * assembly.tangent_values(model, x, q, load(t1), hht.tangent)
-                values = values + dynamic_tangent(start, g_start, x, q, h, t1)
-                du = newton_solver.solve(solver_state, values, -r)
-                singular = ~jnp.all(jnp.isfinite(du))
-                du = jnp.where(singular, jnp.zeros_like(du), du)
-                xn, qn = assembly.apply_increment(model, x, q, du)
-                return xn, qn, _increment_norm(model, du), singular
+            def values():
+                return (1.0 + alpha) * assembly.tangent_values(model, x, q, load(t1), hht.tangent) + dynamic_tangent(
+                    start, g_start, x, q, h, t1
+                )
 
-            def keep(_):
-                return x, q, dn, jnp.asarray(False)
-
-            xn, qn, dn, singular = jax.lax.cond(done | bad, keep, correct, None)
-            status = RESULTS.where(bad, RESULTS.nonfinite_residual, RESULTS.successful)
-            status = RESULTS.where(singular, RESULTS.singular_tangent, status)
-            it = it + jnp.where(done | bad, 0, 1)
+            xn, qn, dn, it, status = _newton_correction(model, newton_solver, solver_state, x, q, r, dn, it, values, done, bad)
             return xn, qn, dn, g1, rates, it, done, status
 
         g_dummy = jnp.zeros_like(g_start)
@@ -1023,20 +1033,9 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
             bad = ~jnp.isfinite(rnorm)
             done = (it > 0) & _converged(rnorm, dn, scale, mp.tol, mp.increment_tol) & ~bad
 
-            def correct(_):
-                du = newton_solver.solve(solver_state, tangent(start, x, q, h, t_m), -r)
-                singular = ~jnp.all(jnp.isfinite(du))
-                du = jnp.where(singular, jnp.zeros_like(du), du)
-                xn, qn = assembly.apply_increment(model, x, q, du)
-                return xn, qn, _increment_norm(model, du), singular
-
-            def keep(_):
-                return x, q, dn, jnp.asarray(False)
-
-            xn, qn, dn, singular = jax.lax.cond(done | bad, keep, correct, None)
-            status = RESULTS.where(bad, RESULTS.nonfinite_residual, RESULTS.successful)
-            status = RESULTS.where(singular, RESULTS.singular_tangent, status)
-            it = it + jnp.where(done | bad, 0, 1)
+            xn, qn, dn, it, status = _newton_correction(
+                model, newton_solver, solver_state, x, q, r, dn, it, lambda: tangent(start, x, q, h, t_m), done, bad
+            )
             return xn, qn, dn, r1, it, done, status
 
         init = (x, q, jnp.asarray(jnp.inf, dtype), jnp.zeros_like(p_n), jnp.asarray(0), jnp.asarray(False),
