@@ -12,3 +12,24 @@ import jax  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+# The longest files (mostly compile time) go first, so that with `-n 2 --dist loadfile` the two workers do not end
+# with one long file running alone. Order of the rest unchanged.
+_LONG_FIRST = (
+    "test_dynamics_hht.py",
+    "test_diffrax.py",
+    "test_dynamics_midpoint.py",
+    "test_notebooks.py",
+    "test_solid_scene.py",
+    "test_gradients.py",
+    "test_batch.py",
+    "test_dynamics.py",
+    "test_validation.py",
+    "test_float32.py",
+    "test_properties.py",
+)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: k for k, name in enumerate(_LONG_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: file order kept otherwise
