@@ -1,11 +1,10 @@
 """The momentum-conserving midpoint integrator (cj.Midpoint): momenta of a free tumbling beam, energy, order,
-unit quaternions, jit/vmap.
+unit quaternions. (Midpoint runs in the same compiled step loop as HHT, whose vmap is tested in test_batch.py.)
 
 The free-beam tests share one compiled program (free beam, 4 elements, lumped mass, 20 saved rows; ``dt`` and the
 steps per row are traced).
 """
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -61,26 +60,6 @@ def test_midpoint_order_two(tumbling):
     slope = np.polyfit(np.log(dts), np.log(errors), 1)[0]
     print(f"\nMidpoint errors {np.array(errors)} at dt {dts}: order {slope:.3f}")
     assert 1.8 < slope < 2.3
-
-
-def test_midpoint_under_jit_and_vmap(tumbling):
-    """A batch of spin rates through jit(vmap(...)): each member matches the unbatched run (the shared program)."""
-    mass = cj.LumpedMass()
-    t_end, dt = 0.1, 0.005
-
-    def final_state(scale):
-        model = _free_beam(4, spin=tuple(scale * s for s in SPIN))
-        traj = cj.simulate(model, t_end, dt, integrator=cj.Midpoint(), mass=mass, save_every=1, throw=False)
-        return traj.x[-1], traj.q[-1], traj.status == cj.RESULTS.successful
-
-    scales = jnp.asarray([1.0, 0.5])
-    xb, qb, ok = jax.jit(jax.vmap(final_state))(scales)
-    single = _run(tumbling, t_end, dt, mass)
-    err = float(jnp.max(jnp.abs(xb[0] - single.x[-1])))
-    print(f"\nvmapped vs unbatched Midpoint: max |dx| {err:.1e}")
-    assert np.all(np.asarray(ok))
-    assert err < 1e-12
-    assert not np.allclose(np.asarray(xb[0]), np.asarray(xb[1]))
 
 
 def test_midpoint_rejects_damping_and_prescribed_motion(tumbling):
