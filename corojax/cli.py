@@ -53,13 +53,20 @@ def _static_report(label: str, model, result, steps: int, tangent: str, tip: int
 
         plot.deformed_shape(model, result, args.plot, title=label)
         summary["plot"] = args.plot
+    status = "converged" if summary["success"] else f"FAILED: {summary['message']}"
+    return _emit(summary, args, [
+        f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, {steps} load steps",
+        f"  {status} at load factor {summary['load_factor']:.6g}; Newton iterations per step {summary['newton_iterations']}",
+        f"  node {tip}: position {np.array2string(x_tip, precision=6)}  displacement {np.array2string(u_tip, precision=6)}",
+    ])
+
+
+def _emit(summary: dict, args, lines: list[str]) -> int:
+    """Print ``summary`` as JSON (``--json``) or as ``lines`` plus the wall time and the figure; the exit code."""
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, {steps} load steps")
-        status = "converged" if summary["success"] else f"FAILED: {summary['message']}"
-        print(f"  {status} at load factor {summary['load_factor']:.6g}; Newton iterations per step {summary['newton_iterations']}")
-        print(f"  node {tip}: position {np.array2string(x_tip, precision=6)}  displacement {np.array2string(u_tip, precision=6)}")
+        print("\n".join(lines))
         print(f"  wall time {summary['wall_time_s']} s (compile included)")
         if args.plot:
             print(f"  figure written to {args.plot}")
@@ -94,19 +101,14 @@ def _dynamic_report(label: str, model, traj, settings: dict, tip: int, seconds: 
 
         plot.trajectory(model, traj, args.plot, node=tip, title=label)
         summary["plot"] = args.plot
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, "
-              f"t_end {settings['t_end']} s, dt {settings['dt']} s, {settings['integrator']}, {settings['mass']} mass")
-        status = "completed" if summary["success"] else f"FAILED at t = {summary['reached_t']:.6g}: {summary['message']}"
-        print(f"  {status}; {summary['newton_iterations']} Newton iterations, {summary['cutbacks']} step cut-backs")
-        print(f"  node {tip} final position {np.array2string(np.asarray(summary['tip_final_position']), precision=6)}")
-        print(f"  energy drift max|E - E0| / max|part| = {summary['energy_drift']:.2e}")
-        print(f"  wall time {summary['wall_time_s']} s (compile included)")
-        if args.plot:
-            print(f"  figure written to {args.plot}")
-    return 0 if summary["success"] else 1
+    status = "completed" if summary["success"] else f"FAILED at t = {summary['reached_t']:.6g}: {summary['message']}"
+    return _emit(summary, args, [
+        f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, "
+        f"t_end {settings['t_end']} s, dt {settings['dt']} s, {settings['integrator']}, {settings['mass']} mass",
+        f"  {status}; {summary['newton_iterations']} Newton iterations, {summary['cutbacks']} step cut-backs",
+        f"  node {tip} final position {np.array2string(np.asarray(summary['tip_final_position']), precision=6)}",
+        f"  energy drift max|E - E0| / max|part| = {summary['energy_drift']:.2e}",
+    ])
 
 
 def _timed(fn):
@@ -199,16 +201,11 @@ def _arc_report(label: str, model, path, tip: int, seconds: float, args) -> int:
 
         plot.load_displacement(lam, np.linalg.norm(u, axis=1), args.plot, title=label, xlabel=f"|u| of node {tip}")
         summary["plot"] = args.plot
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        status = "completed" if summary["success"] else f"FAILED: {summary['message']}"
-        print(f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, arc-length continuation")
-        print(f"  {status}; {n} steps, largest load factor {summary['max_load_factor']:.6g}, last {summary['final_load_factor']:.6g}")
-        print(f"  wall time {summary['wall_time_s']} s (compile included)")
-        if args.plot:
-            print(f"  figure written to {args.plot}")
-    return 0 if summary["success"] else 1
+    status = "completed" if summary["success"] else f"FAILED: {summary['message']}"
+    return _emit(summary, args, [
+        f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, arc-length continuation",
+        f"  {status}; {n} steps, largest load factor {summary['max_load_factor']:.6g}, last {summary['final_load_factor']:.6g}",
+    ])
 
 
 def _simulate(args) -> int:
