@@ -17,6 +17,7 @@ from . import (  # noqa: E402
     io,
     linalg,
     meshes,
+    progress,
     results,
     rotations,
     scenes,
@@ -41,6 +42,7 @@ from .compilation import enable_compilation_cache  # noqa: E402
 from .first_order import Diffrax  # noqa: E402
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
 from .model import Model  # noqa: E402
+from .progress import AbstractProgressMeter, NoProgressMeter, TextProgressMeter, TqdmProgressMeter  # noqa: E402
 from .scene import Scene  # noqa: E402
 from .sections import BeamSection, Material, SolidMaterial  # noqa: E402
 from .statics import RESULTS, ArcLengthPath, SolverError, StaticPath, StaticResult, arc_length, solve_static  # noqa: E402
@@ -95,4 +97,9 @@ __all__ = [
     "validation",
     "scenes",
     "solve_static",
+    "progress",
+    "AbstractProgressMeter",
+    "NoProgressMeter",
+    "TextProgressMeter",
+    "TqdmProgressMeter",
 ]

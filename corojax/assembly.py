@@ -31,6 +31,7 @@ __all__ = [
     "external_force",
     "node_mass",
     "weight",
+    "solid_weight",
     "residual",
     "tangent_values",
     "residual_and_tangent",
@@ -96,7 +97,13 @@ def node_mass(model: Model) -> Float[Array, " nodes"]:
 def weight(model: Model) -> Float[Array, "nodes 3"]:
     """Nodal weights in world axes (zero without gravity), ``(n_nodes, 3)``: ``node_mass * gravity`` plus the
     consistent body-force loads ``int rho N_a g dV`` of the solids."""
-    w = node_mass(model)[:, None] * model.gravity[None, :]
+    return node_mass(model)[:, None] * model.gravity[None, :] + solid_weight(model)
+
+
+def solid_weight(model: Model) -> Float[Array, "nodes 3"]:
+    """The solids' consistent body-force loads ``int rho N_a g dV`` in world axes, ``(n_nodes, 3)`` (zero
+    elsewhere)."""
+    w = jnp.zeros_like(model.x0)
     for g in model.solids:
         X0 = model.x0[g.nodes.array]
         load = jax.vmap(g.element.gravity_load, in_axes=(0, 0, None))(X0, g.material, model.gravity)

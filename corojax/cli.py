@@ -53,6 +53,7 @@ def _static_report(label: str, model, result, steps: int, tangent: str, tip: int
 
         plot.deformed_shape(model, result, args.plot, title=label)
         summary["plot"] = args.plot
+    _vtk(args, summary, model, state=result)
     status = "converged" if summary["success"] else f"FAILED: {summary['message']}"
     return _emit(summary, args, [
         f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, {steps} load steps",
@@ -61,8 +62,20 @@ def _static_report(label: str, model, result, steps: int, tangent: str, tip: int
     ])
 
 
+def _vtk(args, summary: dict, model, state=None, series=None) -> None:
+    """``--vtk FILE``: the final ``state`` as one VTK file, or a ``series`` (x, q and t or load_factor over the
+    saved rows) as a ParaView ``.pvd`` collection; the written path goes into ``summary["vtk"]``."""
+    if not getattr(args, "vtk", None):
+        return
+    from corojax import io
+
+    path = io.write_vtk(args.vtk, model, state) if series is None else io.write_pvd(args.vtk, model, series)
+    summary["vtk"] = str(path)
+
+
 def _emit(summary: dict, args, lines: list[str]) -> int:
-    """Print ``summary`` as JSON (``--json``) or as ``lines`` plus the wall time and the figure; the exit code."""
+    """Print ``summary`` as JSON (``--json``) or as ``lines`` plus the wall time, the figure and the VTK output;
+    the exit code."""
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -70,6 +83,8 @@ def _emit(summary: dict, args, lines: list[str]) -> int:
         print(f"  wall time {summary['wall_time_s']} s (compile included)")
         if args.plot:
             print(f"  figure written to {args.plot}")
+        if "vtk" in summary:
+            print(f"  VTK written to {summary['vtk']}")
     return 0 if summary["success"] else 1
 
 
@@ -101,6 +116,7 @@ def _dynamic_report(label: str, model, traj, settings: dict, tip: int, seconds: 
 
         plot.trajectory(model, traj, args.plot, node=tip, title=label)
         summary["plot"] = args.plot
+    _vtk(args, summary, model, series=_Rows(traj.x[: last + 1], traj.q[: last + 1], t=traj.t[: last + 1]))
     status = "completed" if summary["success"] else f"FAILED at t = {summary['reached_t']:.6g}: {summary['message']}"
     return _emit(summary, args, [
         f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, "
@@ -111,6 +127,22 @@ def _dynamic_report(label: str, model, traj, settings: dict, tip: int, seconds: 
     ])
 
 
+def _meter(args):
+    """A text progress meter on stderr with ``--progress`` or when stderr is a terminal; else none."""
+    import corojax as cj
+
+    show = getattr(args, "progress", False) or sys.stderr.isatty()
+    return cj.TextProgressMeter() if show else cj.NoProgressMeter()
+
+
+class _Rows:
+    """Saved states for :func:`corojax.io.write_pvd`: ``x`` (T, n, 3), ``q`` (T, n, 4) and times ``t`` or load
+    factors."""
+
+    def __init__(self, x, q, t=None, load_factor=None):
+        self.x, self.q, self.t, self.load_factor = x, q, t, load_factor
+
+
 def _timed(fn):
     t0 = time.perf_counter()
     out = fn()
@@ -118,13 +150,16 @@ def _timed(fn):
     return out, time.perf_counter() - t0
 
 
-def _integrate(model, t_end: float, dt: float, alpha: float, mass: str, damping=None, save_every: int = 1):
+def _integrate(model, t_end: float, dt: float, alpha: float, mass: str, damping=None, save_every: int = 1,
+               meter=None):
     import corojax as cj
 
+    meter = cj.NoProgressMeter() if meter is None else meter
     mass_model = cj.ConsistentMass() if mass == "consistent" else cj.LumpedMass()
     settings = {"t_end": t_end, "dt": dt, "integrator": f"HHT(alpha={alpha})", "mass": mass}
     run = lambda: cj.simulate(  # noqa: E731
-        model, t_end, dt, integrator=cj.HHT(alpha=alpha), mass=mass_model, damping=damping, save_every=save_every, throw=False
+        model, t_end, dt, integrator=cj.HHT(alpha=alpha), mass=mass_model, damping=damping, save_every=save_every,
+        throw=False, progress_meter=meter,
     )
     return settings, *_timed(run)
 
@@ -143,7 +178,8 @@ def _run(args) -> int:
     model = scenes.CANONICAL[args.scene](**kwargs).build()
     steps = 10 if args.steps is None else args.steps
     tangent = args.tangent or "autodiff"
-    result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False))
+    result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False,
+                                                     progress_meter=_meter(args)))
     return _static_report(args.scene, model, result, steps, tangent, model.n_nodes - 1, seconds, args)
 
 
@@ -163,7 +199,7 @@ def _run_file(args) -> int:
         settings, traj, seconds = _integrate(
             model, float(analysis["t_end"]), float(analysis["dt"]), float(analysis.get("alpha", -0.1)),
             analysis.get("mass", "consistent"), None if damping is None else cj.RayleighDamping(**damping),
-            int(analysis.get("save_every", 1)),
+            int(analysis.get("save_every", 1)), _meter(args),
         )
         return _dynamic_report(label, model, traj, settings, tip, seconds, args)
     tangent = args.tangent or analysis.pop("tangent", "autodiff")
@@ -172,7 +208,8 @@ def _run_file(args) -> int:
         path, seconds = _timed(lambda: cj.arc_length(model, tangent=_tangent(tangent), throw=False, **analysis))
         return _arc_report(label, model, path, tip, seconds, args)
     steps = int(analysis.pop("steps", 10)) if args.steps is None else args.steps
-    result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False, **analysis))
+    result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False,
+                                                     progress_meter=_meter(args), **analysis))
     return _static_report(label, model, result, steps, tangent, tip, seconds, args)
 
 
@@ -201,6 +238,7 @@ def _arc_report(label: str, model, path, tip: int, seconds: float, args) -> int:
 
         plot.load_displacement(lam, np.linalg.norm(u, axis=1), args.plot, title=label, xlabel=f"|u| of node {tip}")
         summary["plot"] = args.plot
+    _vtk(args, summary, model, series=_Rows(path.x[:n], path.q[:n], load_factor=path.load_factor[:n]))
     status = "completed" if summary["success"] else f"FAILED: {summary['message']}"
     return _emit(summary, args, [
         f"{label}: {summary['elements']} elements, {summary['free_dofs']} free dofs, arc-length continuation",
@@ -216,7 +254,7 @@ def _simulate(args) -> int:
     dt = args.dt if args.dt is not None else dt
     kwargs = {} if args.elements is None else {"n": args.elements}
     model = factory(**kwargs).build()
-    settings, traj, seconds = _integrate(model, t_end, dt, args.alpha, args.mass)
+    settings, traj, seconds = _integrate(model, t_end, dt, args.alpha, args.mass, meter=_meter(args))
     return _dynamic_report(args.scene, model, traj, settings, model.n_nodes - 1, seconds, args)
 
 
@@ -254,6 +292,10 @@ def main(argv=None) -> int:
     run.add_argument("--tangent", choices=["autodiff", "crf", "symmetric"], default=None, help="default autodiff")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the deformed shape")
+    run.add_argument("--progress", action="store_true", help="show the load levels done on stderr (default: when"
+                     " stderr is a terminal)")
+    run.add_argument("--vtk", metavar="FILE", default=None,
+                     help="write the final state as VTK (.vtu); an arc-length path as a ParaView .pvd series")
     sim = sub.add_parser("simulate", help="run a dynamic scene (HHT time integration)")
     sim.add_argument("scene", choices=sorted(DYNAMIC))
     sim.add_argument("--elements", type=int, default=None, help="number of elements")
@@ -263,6 +305,9 @@ def main(argv=None) -> int:
     sim.add_argument("--mass", choices=["consistent", "lumped"], default="consistent")
     sim.add_argument("--json", action="store_true", help="print a JSON summary")
     sim.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the tip path and the energies")
+    sim.add_argument("--vtk", metavar="FILE", default=None, help="write the saved states as a ParaView .pvd series")
+    sim.add_argument("--progress", action="store_true", help="show the time done on stderr (default: when stderr"
+                     " is a terminal)")
     sub.add_parser("list", help="list the canonical scenes")
     info = sub.add_parser("info", help="counts of nodes, elements and dofs of a scene file")
     info.add_argument("file")

@@ -52,22 +52,17 @@ rule, forces at both ends of the step) conserves linear momentum but angular mom
 a free tumbling beam (4 elements, 1 s, ``tests/test_dynamics_midpoint.py``): angular momentum drift 2e-14
 (lumped) and 2e-14 (consistent) at dt = 5 ms, against 1.6e-4 for HHT alpha = 0; order 2.006 on the soft pendulum.
 
-**Consistent mass and gravity: the HHT error floor explained (measured).** With :class:`ConsistentMass`, HHT alpha
-= 0 (``tol = 1e-12``) on ``flexible_pendulum(n=4)`` (1 s, max tip error over 50 rows against Tsit5 at rtol 1e-11
-with the same mass model) stays at 2.2e-4 L for dt = 1 ms and 0.5 ms (Newton tolerance 1e-10 or 1e-12 alike), then
-falls with order 2: 9.3e-5, 2.5e-5, 6.6e-6 L at dt = 0.25, 0.125, 0.0625 ms (ratios 3.65, 3.83). It is not a bug
-in HHT: on ``flexible_pendulum(n=4, E=5e5)`` at t = 0.2 s the consistent-mass HHT error against its own 16x finer
-run falls with order 1.85 (1.6e-4, 5.3e-5, 1.4e-5, 3.5e-6 m for dt 2 ms to 0.25 ms, ratios tending to 4) and its
-finest run (dt = 15.6 us) agrees with Tsit5 to 1.4e-8 m; on the default pendulum the errors at fixed times are not
-monotone in dt (at t = 0.2 s: 7e-6, 1.4e-4, 8e-5 for dt 2, 1, 0.5 ms). So the floor is pre-asymptotic
-high-frequency content. Its probable source (the defect is measured, its share of the floor is not): the weight is
-lumped at the nodes (:func:`corojax.assembly.weight`, no nodal moments) while the consistent mass couples
-translations and rotations, so the weight is not ``M g``: a free beam of 4 elements released under gravity starts
-with ``a_z`` = -73 m/s^2 at its ends and -15 m/s^2 at its middle and angular accelerations up to 2.2e3 rad/s^2,
-instead of a uniform -9.81 (:class:`LumpedMass`: exactly -9.81). The release excites the highest modes of the
-mesh, which HHT alpha = 0 does not damp and resolves only for ``omega h`` small (Tsit5 resolves them by its step
-control). A consistent gravity load (``M(x, q)`` times the rigid translation ``g``, with a matching potential for
-the energy bookkeeping) would remove the spurious excitation; it is not implemented.
+**Gravity comes from the mass model.** :meth:`AbstractMass.gravity_force`: :class:`LumpedMass` puts ``m g`` on its
+nodal masses; :class:`ConsistentMass` gives each beam the gradient of its potential ``-rho A g . int x(s) ds`` with
+the element's own interpolation (:func:`corojax.elements.beam.gravity_potential`), which at an unstrained state is
+``M g`` for the rigid translation ``g``: nodal forces ``rho A L g / 2`` and end moments ``+-rho A L^2 / 12 (e1 x
+g)``, so a free beam released from rest falls uniformly with ``a = g`` under either mass model (tested), and the
+energy bookkeeping uses the same potential. (Statics keeps the lumped nodal weights, as Chrono does.) Until this was
+in place the consistent mass was driven by lumped weights, which are not ``M g``: a free 4-element beam started
+with ``a_z`` = -73 m/s^2 at its ends, and the spurious high-frequency content made HHT alpha = 0 on
+``flexible_pendulum(n=4)`` plateau at 2.2e-4 L against Tsit5 for dt = 1 and 0.5 ms. Measured now (1 s, max tip
+error over 50 rows against Tsit5 at rtol 1e-11, ``benchmarks/dynamics_accuracy.py``): 2.7e-4, 1.0e-4, 2.1e-5,
+5.7e-6 L at dt = 2, 1, 0.5, 0.25 ms (order 2.06 between 1 and 0.25 ms).
 """
 
 from __future__ import annotations
@@ -83,11 +78,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from . import assembly
+from . import assembly, progress
 from . import rotations as rot
 from .elements import beam as beam_element
 from .linalg import AbstractLinearSolver, default_solver, to_dense
 from .model import Model
+from .progress import AbstractProgressMeter, NoProgressMeter
 from .statics import RESULTS, SolverError, _converged, _increment_norm, _Outcome
 from .tangents import AbstractTangent, AutodiffTangent
 
@@ -135,6 +131,34 @@ class AbstractMass(eqx.Module):
 
     def element_mass(self, ref, section) -> Float[Array, "12 12"]:
         raise NotImplementedError
+
+    def gravity_force(self, model: Model, x, q) -> Float[Array, "nodes 6"]:
+        """The weight from this mass model, ``(n, 6)`` (world forces, node-axis moments): ``m g`` on the nodal
+        masses of :meth:`node_inertia`, the solids' body-force loads and, with an element term, each beam's
+        consistent weight (:func:`corojax.elements.beam.gravity_force`, ``M g`` for a rigid translation ``g``)."""
+        m, _ = self.node_inertia(model)
+        f = m[:, None] * model.gravity[None, :] + assembly.solid_weight(model)
+        f = jnp.concatenate([f, jnp.zeros_like(f)], axis=1)
+        if self.has_element_term and model.beams is not None:
+            xe, qe = _beam_state(model, x, q)
+            fe = jax.vmap(beam_element.gravity_force, in_axes=(0, 0, 0, 0, None))(
+                xe, qe, model.beams.reference, model.beams.section, model.gravity
+            )
+            f = f + _scatter_elements(model, fe)
+        return f
+
+    def gravity_potential(self, model: Model, x, q) -> Float[Array, ""]:
+        """Potential of :meth:`gravity_force` (J, up to a constant)."""
+        m, _ = self.node_inertia(model)
+        W = m[:, None] * model.gravity[None, :] + assembly.solid_weight(model)
+        V = -jnp.sum(W * x)
+        if self.has_element_term and model.beams is not None:
+            xe, qe = _beam_state(model, x, q)
+            Ve = jax.vmap(beam_element.gravity_potential, in_axes=(0, 0, 0, 0, None))(
+                xe, qe, model.beams.reference, model.beams.section, model.gravity
+            )
+            V = V + jnp.sum(Ve)
+        return V
 
 
 def _point_inertia(model: Model):
@@ -322,6 +346,7 @@ class _Physics(eqx.Module):
     mass: AbstractMass
     damping: RayleighDamping | None
     motion: PrescribedMotion | None = None
+    progress_meter: AbstractProgressMeter = NoProgressMeter()  # saved rows done (HHT, Midpoint)
 
     def _has_elements(self, model) -> bool:
         return self.mass.has_element_term and model.beams is not None
@@ -508,9 +533,14 @@ def _transport_moments(g, q_from, q_to):
     return jnp.concatenate([g[:, :3], m], axis=1)
 
 
-def _external(model, q, s):
-    """Applied loads at load factor ``s`` plus the full weight, ``(n, 6)`` (world forces, node-axis moments)."""
-    return assembly.external_force(model, q, s, jnp.ones_like(s)).reshape(model.n_nodes, 6)
+def _applied(model, q, s):
+    """Applied loads at load factor ``s`` without the weight, ``(n, 6)`` (world forces, node-axis moments)."""
+    return assembly.external_force(model, q, s, jnp.zeros_like(s)).reshape(model.n_nodes, 6)
+
+
+def _external(model, physics, x, q, s):
+    """Applied loads at load factor ``s`` plus the weight of the mass model, ``(n, 6)``."""
+    return _applied(model, q, s) + physics.mass.gravity_force(model, x, q)
 
 
 def _internal(model, x, q):
@@ -524,7 +554,8 @@ class HHT(AbstractIntegrator):
 
     **Arguments:**
     - ``alpha`` in ``[-1/3, 0]`` (default ``-0.1``): ``0`` is the trapezoidal rule (no numerical damping, second
-      order); negative values damp high frequencies, still second order.
+      order); negative values damp high frequencies, still second order. A Python float is compiled in; pass a
+      JAX array (``jnp.asarray(-0.05)``) to run several values with one compiled program or to vmap over it.
     - ``tangent``: stiffness tangent strategy (default :class:`~corojax.AutodiffTangent`).
     - ``tol``, ``increment_tol``: Newton converges when ``|r| <= tol * scale`` (``scale`` the largest of the
       inertia, internal and external force norms of the iterate) or the increment is at round-off, AND the
@@ -621,7 +652,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
     def g_of(x, q, v, w, t):
         """``f_int + f_damp - f_ext(t)`` (n, 6) and the norms of f_int and f_ext."""
         fi = _internal(model, x, q)
-        fe = _external(model, q, load(t))
+        fe = _external(model, physics, x, q, load(t))
         fd = physics.damping_force(model, x, q, v, w)
         g = fi - fe if fd is None else fi + fd - fe
         return g, jnp.maximum(jnp.linalg.norm(fi), jnp.linalg.norm(fe))
@@ -675,6 +706,8 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
                 v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk, ovk)
                 f = jnp.zeros((12,), dtype)
                 if physics.mass.has_element_term:
+                    # the consistent weight depends on the configuration: its load stiffness, HHT-weighted
+                    f = f - (1.0 + alpha) * beam_element.gravity_force(xx, qq, ref, sec, model.gravity)
                     f = f + physics.element_inertia_one(xx, qq, v, w, a, al, ref, sec)
                     if physics.damping is not None and physics.damping.mass != 0.0:
                         f = f + (1.0 + alpha) * physics.damping.mass * physics.element_momentum_one(xx, qq, v, w, ref, sec)
@@ -726,8 +759,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
 
     def applied_work(state, s_factor, du6):
         """Work of the applied loads (gravity excluded: it has a potential) at ``state`` over ``du6`` (n, 6)."""
-        fe = assembly.external_force(model, state.q, s_factor, jnp.zeros_like(s_factor)).reshape(model.n_nodes, 6)
-        return jnp.sum(fe * du6)
+        return jnp.sum(_applied(model, state.q, s_factor) * du6)
 
     def _bookkeeping(book, s0, s1, h, t0, t1):
         """Accumulate the work of the applied loads and of damping over a step (trapezoidal rule)."""
@@ -756,20 +788,23 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
     )
     start = _NodeData(x0, q0, v0, w0, a0, al0)
     g0, _ = g_of(x0, q0, v0, w0, t0)
-    outs = _march(newton, _bookkeeping, start, g0, dt, n_save, save_every, hht.max_cutbacks)
+    outs = _march(newton, _bookkeeping, start, g0, dt, n_save, save_every, hht.max_cutbacks, physics.progress_meter)
     return _trajectory(model, physics, start, outs)
 
 
-def _march(newton, bookkeeping, start: _NodeData, aux0, dt, n_save: int, save_every, max_cutbacks: int):
+def _march(newton, bookkeeping, start: _NodeData, aux0, dt, n_save: int, save_every, max_cutbacks: int,
+           meter: AbstractProgressMeter = NoProgressMeter()):
     """Steps of ``dt`` with cut-backs, ``save_every`` per saved row (``fori_loop``), ``n_save`` rows (``scan``).
 
     ``newton(state, aux, h, t1) -> (state, aux, iterations, status)`` takes one step of ``h`` to ``t1`` (``aux``: what
     the integrator carries besides the state, e.g. HHT's forces of step n); ``bookkeeping(book, s0, s1, h, t0, t1)``
     accumulates ``(W_ext, W_damp)`` over an accepted step. On failure the step is halved (at most ``max_cutbacks``
     times per step), then grows back by doubling after each success; output times stay on the ``dt`` grid.
+    ``meter`` is told the fraction of the horizon done after each saved row.
     Returns the stacked rows ``(states, books, t, reached, iterations, cutbacks, statuses)``.
     """
     dtype = start.x.dtype
+    horizon = n_save * save_every * dt
 
     def advance(carry, _):
         """Advance by ``dt`` with sub-steps (halving on failure, doubling back after success)."""
@@ -815,6 +850,7 @@ def _march(newton, bookkeeping, start: _NodeData, aux0, dt, n_save: int, save_ev
         init = (carry, jnp.asarray(True), zero, zero, RESULTS.successful)
         carry, all_ok, iters, ncut, status = jax.lax.fori_loop(0, save_every, one, init)
         state, _, book, t, *_ = carry
+        progress.report(meter, jnp.where(all_ok, t / horizon, 1.0))
         return carry, (state, book, t, all_ok, iters, ncut, status)
 
     t0 = jnp.zeros((), dtype)
@@ -941,7 +977,9 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
     newton_solver = linear_solver.for_newton()
     dt = jnp.asarray(dt, dtype)
     m_node, J_node = physics.mass.node_inertia(model)
-    weight = assembly.weight(model)
+    # the nodal part of the mass model's weight; with an element term, the beams' consistent weight is an element
+    # force evaluated at the midpoint like the internal forces
+    weight = m_node[:, None] * model.gravity[None, :] + assembly.solid_weight(model)
     elements = model.beams is not None
     if elements:
         conn = model.beams.nodes.array
@@ -962,9 +1000,12 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
             def kinetic(xm, qm, vm, wm):
                 u = _to_local(physics.mass.element_blocks(xm, qm, r), jnp.concatenate([vm, wm], axis=1))
                 return 0.5 * u @ M @ u
+            def force(xm, qm):
+                f = beam_element.gravity_force(xm, qm, r, sc, model.gravity) - beam_element.internal_force(xm, qm, r, sc)
+                return f.reshape(2, 6)
         else:
             kinetic = lambda *_: jnp.zeros((), dtype)  # noqa: E731
-        force = lambda xm, qm: -beam_element.internal_force(xm, qm, r, sc).reshape(2, 6)  # noqa: E731
+            force = lambda xm, qm: -beam_element.internal_force(xm, qm, r, sc).reshape(2, 6)  # noqa: E731
         return _midpoint_rows(kinetic, force, x0, q0, x1, q1, h)
 
     def node_args(start, x, q, t_m):
@@ -1049,8 +1090,8 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
     def bookkeeping(book, s0, s1, h, t0, t1):
         """Work of the applied loads (weight excluded) at the midpoint over the step's increments."""
         x_m, q_m, v_m, w_m = _midpoint_state(s0.x, s0.q, s1.x, s1.q, h)
-        fe = assembly.external_force(model, q_m, load(0.5 * (t0 + t1)), jnp.zeros((), dtype))
-        return (book[0] + h * jnp.sum(fe.reshape(model.n_nodes, 6) * jnp.concatenate([v_m, w_m], axis=1)), book[1])
+        fe = _applied(model, q_m, load(0.5 * (t0 + t1)))
+        return (book[0] + h * jnp.sum(fe * jnp.concatenate([v_m, w_m], axis=1)), book[1])
 
     x0, q0 = model.x0, model.q0
     v0, w0 = model.v0 * mask[:, :3], model.w0 * mask[:, 3:]
@@ -1058,7 +1099,7 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
     start = _NodeData(x0, q0, v0, w0, jnp.zeros_like(v0), jnp.zeros_like(w0))
     p0 = physics.momenta(model, x0, q0, v0, w0) * mask
     states, books, ts, reached, iters, ncut, statuses = _march(
-        newton, bookkeeping, start, p0, dt, n_save, save_every, mp.max_cutbacks
+        newton, bookkeeping, start, p0, dt, n_save, save_every, mp.max_cutbacks, physics.progress_meter
     )
 
     def accelerations(row):
@@ -1070,13 +1111,13 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
 
 
 def _energies(model: Model, physics: _Physics, x, q, v, w, book) -> dict:
-    """Energy parts of a state: kinetic, strain, gravity potential ``-W.(x - x0)``, external (minus the work of
-    the applied loads, ``book[0]``), damping (dissipated work, ``book[1]``)."""
-    W = assembly.weight(model)
+    """Energy parts of a state: kinetic, strain, gravity potential of the mass model (zero at the reference
+    state), external (minus the work of the applied loads, ``book[0]``), damping (dissipated work, ``book[1]``)."""
+    gravity = physics.mass.gravity_potential(model, x, q) - physics.mass.gravity_potential(model, model.x0, model.q0)
     return {
         "kinetic": physics.kinetic_energy(model, x, q, v, w),
         "strain": _strain_energy(model, x, q),
-        "gravity": -jnp.sum(W * (x - model.x0)),
+        "gravity": gravity,
         "external": -book[0],
         "damping": book[1],
     }
@@ -1089,7 +1130,7 @@ def initial_acceleration(model, physics, load, x, q, v, w, t, linear_solver, sol
     if solver_state is None:
         solver_state = linear_solver.init(d.pattern())
     zero = jnp.zeros_like(x)
-    g = _internal(model, x, q) - _external(model, q, load(t))
+    g = _internal(model, x, q) - _external(model, physics, x, q, load(t))
     fd = physics.damping_force(model, x, q, v, w)
     if fd is not None:
         g = g + fd
@@ -1121,6 +1162,7 @@ def simulate(
     motion=None,
     save_every: int = 1,
     linear_solver: AbstractLinearSolver | None = None,
+    progress_meter: AbstractProgressMeter = NoProgressMeter(),
     throw: bool = True,
 ) -> Trajectory:
     """Transient dynamics from the model's initial state (``Scene.set_velocity``; accelerations consistent).
@@ -1136,6 +1178,9 @@ def simulate(
     - ``motion``: a :class:`PrescribedMotion` of fully fixed nodes (HHT only), or ``None``.
     - ``save_every``: keep every ``k``-th step (default every step); the number of steps must be a multiple.
     - ``linear_solver``: as in :func:`corojax.solve_static`.
+    - ``progress_meter``: :class:`~corojax.TextProgressMeter` or :class:`~corojax.TqdmProgressMeter` to show the
+      saved rows done (HHT and Midpoint; one host call per row); for :class:`Diffrax` pass diffrax's own meter
+      to ``cj.Diffrax(..., progress_meter=...)``.
     - ``throw``: raise :class:`corojax.SolverError` (carrying the trajectory) if a step fails.
 
     **Returns:** a :class:`Trajectory`.
@@ -1179,22 +1224,27 @@ def simulate(
                 raise ValueError(f"PrescribedMotion: unknown node id {node!r}")
             if np.any(g2f[node] >= 0):
                 raise ValueError(f"PrescribedMotion: node {node} must have all six dofs fixed (Scene.fix(node))")
+    if not isinstance(progress_meter, AbstractProgressMeter):
+        raise ValueError(f"progress_meter must be a corojax progress meter (e.g. cj.TextProgressMeter()), got {progress_meter!r}")
+    if progress_meter.enabled and not isinstance(integrator, (HHT, Midpoint)):
+        raise ValueError("progress_meter applies to HHT and Midpoint; give diffrax's meter to cj.Diffrax(progress_meter=...)")
     linear_solver = default_solver() if linear_solver is None else linear_solver
     if isinstance(integrator, HHT):
         # alpha as an array leaf: HHT runs with other alphas reuse the compiled program
         integrator = eqx.tree_at(lambda h: h.alpha, integrator, jnp.asarray(integrator.alpha, model.dtype))
     # dt and the steps per saved row are traced: another dt or t_end with the same number of rows reuses the
     # compiled program
-    traj = _simulate_jit(
-        model,
-        integrator,
-        _Physics(mass, damping, motion),
-        load,
-        jnp.asarray(dt, model.dtype),
-        n_steps // save_every,
-        jnp.asarray(save_every),
-        linear_solver,
-    )
+    with progress.running(progress_meter, "simulate"):
+        traj = _simulate_jit(
+            model,
+            integrator,
+            _Physics(mass, damping, motion, progress_meter),
+            load,
+            jnp.asarray(dt, model.dtype),
+            n_steps // save_every,
+            jnp.asarray(save_every),
+            linear_solver,
+        )
     if throw:
         status = traj.status
         if status.is_traced():

@@ -48,6 +48,7 @@ from . import rotations as rot
 from .dynamics import (
     AbstractIntegrator,
     Trajectory,
+    _applied,
     _energies,
     _external,
     _free_mask,
@@ -101,7 +102,7 @@ def ode_rates(
     def rates(t, x, q, v, w):
         s = load(t)
         zero = jnp.zeros_like(x)
-        fe = _external(model, q, s)
+        fe = _external(model, physics, x, q, s)
         rhs = fe - _internal(model, x, q) - physics.inertia(model, x, q, v, w, zero, zero)
         fd = physics.damping_force(model, x, q, v, w)
         if fd is not None:
@@ -113,7 +114,7 @@ def ode_rates(
             acc = jnp.einsum("nij,nj->ni", block_inverse, rhs)
         vel = jnp.concatenate([v, w], axis=1)
         # the weight is a potential (energies["gravity"]): only the applied loads do bookkept work
-        p_ext = jnp.sum((fe - _external(model, q, jnp.zeros_like(s))) * vel)
+        p_ext = jnp.sum(_applied(model, q, s) * vel)
         p_damp = jnp.zeros((), x.dtype) if fd is None else jnp.sum(fd * vel)
         return acc[:, :3], acc[:, 3:], jnp.stack([p_ext, p_damp])
 

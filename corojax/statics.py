@@ -14,10 +14,11 @@ import numpy as np
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from . import assembly, validation
+from . import assembly, progress, validation
 from .implicit import equilibrium
 from .linalg import AbstractLinearSolver, default_solver
 from .model import Model
+from .progress import AbstractProgressMeter, NoProgressMeter
 from .tangents import AbstractTangent, AutodiffTangent
 
 __all__ = ["RESULTS", "SolverError", "StaticPath", "StaticResult", "solve_static", "ArcLengthPath", "arc_length"]
@@ -250,6 +251,7 @@ def _solve_static(
     max_iterations: int,
     max_cutbacks: int,
     line_search_steps: int,
+    progress_meter: AbstractProgressMeter = NoProgressMeter(),
 ) -> StaticResult:
     dtype = model.x0.dtype
     # Newton runs without derivatives; the result is made differentiable at the end (implicit function theorem)
@@ -287,6 +289,7 @@ def _solve_static(
         x, q, lam, dlam, ncut, ok, iters, status, hist = jax.lax.while_loop(sub_cond, sub_body, init)
         reached = ok & (lam >= target)
         status = RESULTS.where(reached | ~ok, status, RESULTS.successful)
+        progress.report(progress_meter, jnp.where(ok, target, 1.0))
         return (x, q, lam, dlam, ok), (reached, iters, ncut, hist, status, lam, x, q)
 
     targets = jnp.arange(1, steps + 1, dtype=dtype) / steps
@@ -332,6 +335,7 @@ def solve_static(
     max_iterations: int = 25,
     max_cutbacks: int = 10,
     line_search_steps: int = 0,
+    progress_meter: AbstractProgressMeter = NoProgressMeter(),
     throw: bool = True,
 ) -> StaticResult:
     """Nonlinear static equilibrium under dead loads scaled by a load factor from 0 to 1.
@@ -358,6 +362,8 @@ def solve_static(
       (measured: end-moment roll-up 8 vs 12 iterations per step; 45-degree bend in 4 steps 6 per step vs
       153, 67, 44, 12 with the line search, ``tests/test_statics.py``). It is there for problems where full steps
       diverge; it has not been shown to help any canonical scene.
+    - ``progress_meter``: :class:`~corojax.TextProgressMeter` or :class:`~corojax.TqdmProgressMeter` to show the
+      load levels done (one host call per level); default :class:`~corojax.NoProgressMeter`.
     - ``throw``: raise :class:`SolverError` (carrying the result) when the solve fails; with ``False`` the
       failure is only reported in ``status`` (use this under ``vmap``).
 
@@ -392,16 +398,20 @@ def solve_static(
     validation.check_mechanism(model)
     if linear_solver is None:
         linear_solver = default_solver()
-    result = _solve_static_jit(
-        model,
-        steps,
-        tangent,
-        linear_solver,
-        *default_tolerances(model.dtype, tol, increment_tol),
-        int(max_iterations),
-        int(max_cutbacks),
-        int(line_search_steps),
-    )
+    if not isinstance(progress_meter, AbstractProgressMeter):
+        raise ValueError(f"progress_meter must be a corojax progress meter (e.g. cj.TextProgressMeter()), got {progress_meter!r}")
+    with progress.running(progress_meter, "solve_static load levels"):
+        result = _solve_static_jit(
+            model,
+            steps,
+            tangent,
+            linear_solver,
+            *default_tolerances(model.dtype, tol, increment_tol),
+            int(max_iterations),
+            int(max_cutbacks),
+            int(line_search_steps),
+            progress_meter,
+        )
     if throw:
         result = _raise_if_failed(result)
     return result

@@ -14,7 +14,8 @@ jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
 # The longest files (mostly compile time) go first, so that with `-n 2 --dist loadfile` the two workers do not end
-# with one long file running alone. Order of the rest unchanged.
+# with one long file running alone (xdist keeps this order only with --no-loadscope-reorder, set in
+# pyproject.toml; by default it sorts files by their number of tests). Order of the rest unchanged.
 _LONG_FIRST = (
     "test_dynamics_hht.py",
     "test_diffrax.py",

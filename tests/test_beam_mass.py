@@ -53,3 +53,34 @@ def test_rigid_motion_kinetic_energy():
         np.testing.assert_allclose(translation @ M @ translation, m, rtol=1e-12)
         spin = np.tile([0, 0, 0, 1.0, 0, 0], 2)
         np.testing.assert_allclose(spin @ M @ spin, float(s.density * (s.Iy + s.Iz)) * L, rtol=1e-12)
+
+
+def test_consistent_weight_is_mass_times_rigid_translation():
+    """At an unstrained, rotated state the consistent weight (gradient of the element's gravity potential) is
+    ``B^T M B g`` for the rigid translation ``g`` (the consistent mass in floating-frame axes); away from it, it
+    is still the gradient of the potential (central differences)."""
+    from corojax import dynamics as dyn
+
+    rng = np.random.default_rng(3)
+    d = np.array([0.6, -0.3, 0.74])
+    d /= np.linalg.norm(d)
+    x0 = jnp.asarray(np.stack([[0.1, 0.2, -0.4], [0.1, 0.2, -0.4] + 0.7 * d]))
+    q0 = jnp.asarray([[0.9, 0.1, -0.3, 0.2], [0.5, 0.5, 0.5, -0.5]])
+    q0 = q0 / jnp.linalg.norm(q0, axis=1, keepdims=True)
+    ref = beam.beam_reference(x0[0], x0[1], q0[0], q0[1], jnp.asarray([0.0, 0.3, 1.0]))
+    g = jnp.asarray([0.4, -1.0, -9.81])
+    f = np.asarray(beam.gravity_force(x0, q0, ref, SECTION, g))
+    M = dyn._element_mass_matrix(beam.velocity_blocks(x0, q0, ref), beam.consistent_mass(ref, SECTION))
+    expected = np.asarray(M) @ np.concatenate([g, np.zeros(3), g, np.zeros(3)])
+    np.testing.assert_allclose(f, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    m = float(SECTION.density * SECTION.A) * 0.7
+    np.testing.assert_allclose(f[:3] + f[6:9], m * np.asarray(g), rtol=1e-12)
+    assert np.abs(f[3:6]).max() > 1e-3 * m  # end moments are present
+
+    du = jnp.asarray(rng.normal(size=12) * np.array([0.05] * 3 + [0.2] * 3 + [0.05] * 3 + [0.2] * 3))
+    x, q = beam.apply_increment(x0, q0, du)
+    f = np.asarray(beam.gravity_force(x, q, ref, SECTION, g))
+    V = lambda e: float(beam.gravity_potential(*beam.apply_increment(x, q, e), ref, SECTION, g))  # noqa: E731
+    h = 1e-6
+    fd = np.array([-(V(h * e) - V(-h * e)) / (2 * h) for e in jnp.eye(12)])
+    np.testing.assert_allclose(f, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())

@@ -13,14 +13,25 @@ from corojax import cli
 
 
 def test_run_bend_45_json_and_plot(tmp_path, capsys):
-    png = tmp_path / "bend.png"
-    code = cli.main(["run", "bend-45", "--elements", "8", "--steps", "4", "--json", "--plot", str(png)])
+    import meshio
+
+    png, vtu = tmp_path / "bend.png", tmp_path / "bend.vtu"
+    code = cli.main(["run", "bend-45", "--elements", "8", "--steps", "4", "--json", "--plot", str(png), "--vtk", str(vtu),
+                     "--progress"])
     assert code == 0
-    out = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert "load levels: 100.0%" in captured.err  # the progress meter, on stderr (stdout stays pure JSON)
     assert out["success"] and out["elements"] == 8
     tip = out["tip_position"]
     assert abs(tip[2] - 53.37) / 53.37 < 0.02  # Simo & Vu-Quoc: z = 53.37 at P = 600
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the VTK file: 9 reference points, 8 lines, displacement (and rotation) fields reaching the summary's tip
+    assert out["vtk"] == str(vtu)
+    mesh = meshio.read(vtu)
+    assert mesh.points.shape == (9, 3) and mesh.cells[0].type == "line" and len(mesh.cells[0].data) == 8
+    assert "rotation" in mesh.point_data
+    np.testing.assert_allclose(mesh.points[-1] + mesh.point_data["displacement"][-1], tip, rtol=1e-12)
 
 
 def test_list_and_bad_input(capsys):
@@ -37,9 +48,19 @@ def test_list_and_bad_input(capsys):
 def test_simulate_pendulum_json_and_plot(tmp_path, capsys):
     png = tmp_path / "pendulum.png"
     code = cli.main(["simulate", "flexible-pendulum", "--elements", "3", "--t-end", "0.5", "--dt", "0.01",
-                     "--json", "--plot", str(png)])
+                     "--json", "--plot", str(png), "--vtk", str(tmp_path / "swing"), "--progress"])
     assert code == 0
-    out = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert "simulate: 100.0%" in captured.err  # the progress meter of the compiled time loop
+    # a ParaView series: the .pvd lists one .vtu per saved row (51), the last one at the final tip position
+    pvd = tmp_path / "swing.pvd"
+    assert out["vtk"] == str(pvd) and pvd.read_text().count("<DataSet") == 51
+    import meshio
+
+    last = meshio.read(tmp_path / "swing_vtu" / "swing_00050.vtu")
+    np.testing.assert_allclose(last.points[-1] + last.point_data["displacement"][-1], out["tip_final_position"],
+                               rtol=1e-12)
     assert out["success"] and out["reached_t"] == 0.5
     assert out["tip_final_position"][2] < -0.1  # it has swung down
     assert out["energy_drift"] < 1e-2

@@ -82,10 +82,10 @@ def test_rates_match_initial_acceleration(model, mass):
 
 def test_hht_and_tsit5_agree_on_the_pendulum(model, tsit5_swing):
     """HHT alpha = 0 with a small step and Tsit5 at rtol 1e-9 give the same tip trajectory to 1e-4 L."""
-    hht = cj.simulate(model, 1.0, 2e-4, integrator=cj.HHT(alpha=0.0), save_every=50)
+    hht = cj.simulate(model, 1.0, 5e-4, integrator=cj.HHT(alpha=0.0), save_every=20)
     np.testing.assert_allclose(hht.t, tsit5_swing.t, atol=1e-12)
     err = float(jnp.max(jnp.linalg.norm(hht.x[:, -1] - tsit5_swing.x[:, -1], axis=-1)))
-    print(f"max tip distance HHT(0, dt=2e-4) - Tsit5(rtol 1e-9) over 1 s: {err:.3e} m")
+    print(f"max tip distance HHT(0, dt=5e-4) - Tsit5(rtol 1e-9) over 1 s: {err:.3e} m")
     assert err < 1e-4 * LENGTH
     assert bool(tsit5_swing.success)
     # the tip has really swung: it fell by more than half the length

@@ -260,6 +260,30 @@ def test_initial_acceleration_free_fall_with_lumped_mass():
     assert np.allclose(np.asarray(a[0]), 0.0)
 
 
+@pytest.mark.parametrize("mass", [cj.ConsistentMass(), cj.LumpedMass()], ids=["consistent", "lumped"])
+def test_free_beam_under_gravity_starts_in_free_fall(mass):
+    """A free, unstrained beam (inclined, node frames not aligned with it, a point mass) released from rest falls
+    with a = g at every node and no angular acceleration: the weight comes from the mass model (for the consistent
+    mass, ``M g`` with end moments), so gravity excites no deformation. Also through a short HHT run."""
+    sec = cj.BeamSection.rectangle(E=1e6, nu=0.3, width=0.05, height=0.03, density=1000.0)
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0.1, -0.2, 0.3], [0.9, 0.4, -0.1], n=4, section=sec, up=(0.3, 0.0, 1.0))
+    sc.add_mass(ids[2], 0.3, inertia=(1e-3, 2e-3, 3e-3))
+    g = np.array([0.0, 0.0, -9.81])
+    sc.add_gravity(tuple(g))
+    model = sc.build()
+    phys = dyn._Physics(mass, None)
+    a, al = dyn.initial_acceleration(model, phys, dyn._constant_one, model.x0, model.q0, model.v0, model.w0,
+                                     jnp.zeros(()), cj.Dense())
+    np.testing.assert_allclose(np.asarray(a), np.broadcast_to(g, a.shape), atol=1e-10)
+    np.testing.assert_allclose(np.asarray(al), 0.0, atol=1e-9)
+    traj = cj.simulate(model, 0.02, 0.005, integrator=cj.HHT(alpha=0.0), mass=mass)
+    t = np.asarray(traj.t)[:, None, None]
+    np.testing.assert_allclose(np.asarray(traj.x), np.asarray(model.x0)[None] + 0.5 * t**2 * g, atol=1e-10)
+    E = np.asarray(traj.energy)
+    assert np.abs(E - E[0]).max() < 1e-9 * np.abs(np.asarray(traj.energies["gravity"])).max()
+
+
 def test_simulate_rejects_bad_arguments():
     model = cj.scenes.flexible_pendulum(n=2).build()
     with pytest.raises(ValueError, match="whole number"):

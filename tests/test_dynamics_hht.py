@@ -32,7 +32,8 @@ def _period_crossings(traj):
 @pytest.mark.parametrize("alpha", [0.0, -0.1])
 def test_pendulum_energy(alpha):
     model = cj.scenes.flexible_pendulum(n=4).build()
-    traj = cj.simulate(model, 20.0, 0.005, integrator=cj.HHT(alpha=alpha), save_every=4)
+    # alpha as an array: a traced leaf, so both alphas run one compiled program
+    traj = cj.simulate(model, 20.0, 0.005, integrator=cj.HHT(alpha=jnp.asarray(alpha)), save_every=4)
     E = np.asarray(traj.energy)
     scale = np.abs(np.asarray(traj.energies["gravity"])).max()
     crossings = _period_crossings(traj)
@@ -62,8 +63,8 @@ def test_hht_order_two():
     dts = np.array([0.005, 0.0025, 0.00125, 0.000625])
     slopes = {}
     for alpha in (0.0, -0.1):
-        hht = cj.HHT(alpha=alpha)
-        # one saved row after the initial state: every dt (and alpha) runs the same compiled program
+        hht = cj.HHT(alpha=jnp.asarray(alpha))
+        # one saved row after the initial state and alpha as an array: every dt and alpha run one compiled program
         run = lambda dt: cj.simulate(model, t_end, dt, integrator=hht, mass=cj.LumpedMass(),  # noqa: E731
                                      save_every=int(round(t_end / dt)))
         ref = run(dts[-1] / 16)

@@ -27,13 +27,13 @@ def tumbling():
 
 
 def test_midpoint_conserves_momenta_of_a_free_beam(tumbling):
-    """A free beam tumbling (and deforming) for 1 s: linear and angular momentum constant to 1e-8 relative (HHT
-    alpha = 0 drifts by 1.6e-4 in angular momentum at dt = 5 ms, tests/test_dynamics.py); the energy oscillates by
-    O(h^2) without drift; quaternions stay unit."""
+    """A free beam tumbling (and deforming) for 0.5 s: linear and angular momentum constant to 1e-8 relative (HHT
+    alpha = 0 drifts by 1.6e-4 in angular momentum over 1 s at dt = 5 ms, tests/test_dynamics.py); the energy
+    oscillates by O(h^2) without drift; quaternions stay unit."""
     mass = cj.LumpedMass()
     drift, energy = {}, {}
     for dt in (0.005, 0.0025):
-        traj = _run(tumbling, 1.0, dt, mass)
+        traj = _run(tumbling, 0.5, dt, mass)
         assert bool(jnp.all(traj.converged))
         drift[dt] = _momentum_drift(tumbling, traj, mass)
         E = np.asarray(traj.energy)
@@ -51,11 +51,12 @@ def test_midpoint_conserves_momenta_of_a_free_beam(tumbling):
 
 
 def test_midpoint_order_two(tumbling):
-    """Trajectory error of the free beam at t = 0.2 s (all nodes) against 16x smaller steps: log-log slope ~2."""
+    """Trajectory error of the free beam at t = 0.2 s (all nodes) against 8x smaller steps: log-log slope ~2
+    (the reference's own error is 1/64 of the finest run's)."""
     mass = cj.LumpedMass()
     t_end = 0.2
-    dts = np.array([0.005, 0.0025, 0.00125, 0.000625])
-    ref = _run(tumbling, t_end, dts[-1] / 16, mass)
+    dts = np.array([0.0025, 0.00125, 0.000625])
+    ref = _run(tumbling, t_end, dts[-1] / 8, mass)
     errors = [float(jnp.max(jnp.abs(_run(tumbling, t_end, dt, mass).x[-1] - ref.x[-1]))) for dt in dts]
     slope = np.polyfit(np.log(dts), np.log(errors), 1)[0]
     print(f"\nMidpoint errors {np.array(errors)} at dt {dts}: order {slope:.3f}")

@@ -208,9 +208,11 @@ def test_toggle_frame_arc_length_passes_limit_point():
     from corojax import assembly
 
     f_ref = float(jnp.linalg.norm(assembly.external_force(model, model.q0, 1.0)))
-    for k in range(len(lam)):
-        r = assembly.residual(model, path.x[k], path.q[k], path.load_factor[k])
-        assert float(jnp.linalg.norm(r)) <= 1e-7 * f_ref
+    # one compiled, vmapped residual for all path points (op-by-op dispatch of the kernels takes minutes)
+    norms = jax.jit(jax.vmap(lambda x, q, s: jnp.linalg.norm(assembly.residual(model, x, q, s))))(
+        path.x, path.q, path.load_factor
+    )
+    assert np.all(np.asarray(norms) <= 1e-7 * f_ref), np.asarray(norms)
     # the ascending branch agrees with load control at the same load factor
     k = k_max - 1
     sc = scenes.toggle_frame(10, load=100.0 * float(lam[k]))

@@ -62,6 +62,8 @@ __all__ = [
     "velocity_blocks",
     "kinetic_energy",
     "lumped_node_inertia",
+    "gravity_potential",
+    "gravity_force",
 ]
 
 Positions = Float[Array, "2 3"]
@@ -741,3 +743,32 @@ def lumped_node_inertia(ref: BeamReference, section: BeamSection) -> tuple[Float
     offsets = jax.vmap(rot.quat_to_matrix)(ref.q_offset)  # element rest axes in node axes
     inertia = jnp.einsum("nij,j,nkj->nik", offsets, diag, offsets)
     return half * section.A, inertia
+
+
+def gravity_potential(
+    x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection, gravity: Float[Array, "3"]
+) -> Float[Array, ""]:
+    """Potential of the element's weight, ``-rho A g . int_0^L0 x(s) ds`` (J), with the interpolation of
+    :func:`consistent_mass`: positions linear in ``s`` along the chord, plus the cubic Hermite deflection of the
+    local rotations in the floating frame, whose integrals are ``L0^2 / 12 (theta_Az - theta_Bz)`` along ``e2`` and
+    ``-L0^2 / 12 (theta_Ay - theta_By)`` along ``e3``. ``gravity`` (3,) in world axes (m/s^2).
+
+    Its gradient at an unstrained state is ``M g`` for a rigid translation ``g`` (consistent nodal forces
+    ``rho A L0 g / 2`` and end moments ``+-rho A L0^2 / 12 (e1 x g)``), so a consistent-mass element falls with
+    acceleration ``g``; away from it the force stays conservative (energy bookkeeping exact)."""
+    f = _frame(x, q, ref)
+    _, theta_a, theta_b = _local_deformation(f, ref)
+    c = ref.length**2 / 12.0
+    deflection = (c * (theta_a[2] - theta_b[2]), -c * (theta_a[1] - theta_b[1]))  # along e2, e3
+    R_F = jnp.stack([jnp.stack(row) for row in f.rows])
+    integral = 0.5 * ref.length * (x[0] + x[1]) + R_F[:, 1] * deflection[0] + R_F[:, 2] * deflection[1]
+    return -section.density * section.A * jnp.dot(gravity, integral)
+
+
+def gravity_force(
+    x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection, gravity: Float[Array, "3"]
+) -> Vector12:
+    """Consistent weight of the element, ``-d V / d(dx, dphi)`` of :func:`gravity_potential` (12,): world forces
+    and node-axis moments, element dof order."""
+    zero = jnp.zeros((12,), x.dtype)
+    return -jax.grad(lambda du: gravity_potential(*apply_increment(x, q, du), ref, section, gravity))(zero)
