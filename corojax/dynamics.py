@@ -132,12 +132,17 @@ class AbstractMass(eqx.Module):
     def element_mass(self, ref, section) -> Float[Array, "12 12"]:
         raise NotImplementedError
 
-    def gravity_force(self, model: Model, x, q) -> Float[Array, "nodes 6"]:
-        """The weight from this mass model, ``(n, 6)`` (world forces, node-axis moments): ``m g`` on the nodal
-        masses of :meth:`node_inertia`, the solids' body-force loads and, with an element term, each beam's
-        consistent weight (:func:`corojax.elements.beam.gravity_force`, ``M g`` for a rigid translation ``g``)."""
+    def nodal_weight(self, model: Model) -> Float[Array, "nodes 3"]:
+        """The constant part of the weight, ``(n, 3)`` world forces: ``m g`` on the nodal masses of
+        :meth:`node_inertia` and the solids' body-force loads."""
         m, _ = self.node_inertia(model)
-        f = m[:, None] * model.gravity[None, :] + assembly.solid_weight(model)
+        return m[:, None] * model.gravity[None, :] + assembly.solid_weight(model)
+
+    def gravity_force(self, model: Model, x, q) -> Float[Array, "nodes 6"]:
+        """The weight from this mass model, ``(n, 6)`` (world forces, node-axis moments): :meth:`nodal_weight`
+        and, with an element term, each beam's consistent weight (:func:`corojax.elements.beam.gravity_force`,
+        ``M g`` for a rigid translation ``g``)."""
+        f = self.nodal_weight(model)
         f = jnp.concatenate([f, jnp.zeros_like(f)], axis=1)
         if self.has_element_term and model.beams is not None:
             xe, qe = _beam_state(model, x, q)
@@ -149,9 +154,7 @@ class AbstractMass(eqx.Module):
 
     def gravity_potential(self, model: Model, x, q) -> Float[Array, ""]:
         """Potential of :meth:`gravity_force` (J, up to a constant)."""
-        m, _ = self.node_inertia(model)
-        W = m[:, None] * model.gravity[None, :] + assembly.solid_weight(model)
-        V = -jnp.sum(W * x)
+        V = -jnp.sum(self.nodal_weight(model) * x)
         if self.has_element_term and model.beams is not None:
             xe, qe = _beam_state(model, x, q)
             Ve = jax.vmap(beam_element.gravity_potential, in_axes=(0, 0, 0, 0, None))(
@@ -979,7 +982,7 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
     m_node, J_node = physics.mass.node_inertia(model)
     # the nodal part of the mass model's weight; with an element term, the beams' consistent weight is an element
     # force evaluated at the midpoint like the internal forces
-    weight = m_node[:, None] * model.gravity[None, :] + assembly.solid_weight(model)
+    weight = physics.mass.nodal_weight(model)
     elements = model.beams is not None
     if elements:
         conn = model.beams.nodes.array
@@ -1000,6 +1003,7 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
             def kinetic(xm, qm, vm, wm):
                 u = _to_local(physics.mass.element_blocks(xm, qm, r), jnp.concatenate([vm, wm], axis=1))
                 return 0.5 * u @ M @ u
+
             def force(xm, qm):
                 f = beam_element.gravity_force(xm, qm, r, sc, model.gravity) - beam_element.internal_force(xm, qm, r, sc)
                 return f.reshape(2, 6)

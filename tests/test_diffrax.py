@@ -59,7 +59,11 @@ def _random_state(model):
     return x, q, v, w, mask
 
 
-@pytest.mark.parametrize("mass", [cj.ConsistentMass(), cj.LumpedMass()], ids=["consistent", "lumped"])
+@pytest.mark.parametrize(
+    "mass",
+    [pytest.param(cj.ConsistentMass(), marks=pytest.mark.slow), cj.LumpedMass()],  # consistent: 2 compiles, ~2 min
+    ids=["consistent", "lumped"],
+)
 def test_rates_match_initial_acceleration(model, mass):
     """The ODE accelerations (sparse/dense mass solve, or the block-diagonal path for lumped mass) equal the
     consistent accelerations of ``dynamics.initial_acceleration`` at a perturbed, moving, damped state."""
@@ -124,6 +128,7 @@ def test_quaternion_norm_and_supports(model, tsit5_long):
     assert int(tsit5_long.iterations[0]) == 0 and bool(jnp.all(tsit5_long.iterations[1:] > 0))
 
 
+@pytest.mark.slow  # reverse-mode compile of the adaptive Tsit5 loop, ~4 min; see also benchmarks/trajectory_gradients.py
 def test_gradient_matches_finite_differences():
     """d(tip x at 0.5 s)/dE through Tsit5 and RecursiveCheckpointAdjoint vs central differences (rel. 2e-4).
 

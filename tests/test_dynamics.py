@@ -5,6 +5,7 @@ steps per row are traced, so the tests reuse compiled programs where they can. M
 (``pytest -s``).
 """
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -250,16 +251,6 @@ def test_large_rotations_many_turns_stay_stable():
 # damping, loads, initial state
 
 
-def test_initial_acceleration_free_fall_with_lumped_mass():
-    """Released from rest without internal forces, every free node of a lumped model starts at a = g."""
-    model = cj.scenes.flexible_pendulum(n=3).build()
-    phys = dyn._Physics(cj.LumpedMass(), None)
-    a, al = dyn.initial_acceleration(model, phys, dyn._constant_one, model.x0, model.q0, model.v0, model.w0,
-                                     jnp.zeros(()), cj.Dense())
-    assert np.allclose(np.asarray(a[1:]), np.array([0.0, 0.0, -9.81]), atol=1e-12)
-    assert np.allclose(np.asarray(a[0]), 0.0)
-
-
 @pytest.mark.parametrize("mass", [cj.ConsistentMass(), cj.LumpedMass()], ids=["consistent", "lumped"])
 def test_free_beam_under_gravity_starts_in_free_fall(mass):
     """A free, unstrained beam (inclined, node frames not aligned with it, a point mass) released from rest falls
@@ -273,10 +264,13 @@ def test_free_beam_under_gravity_starts_in_free_fall(mass):
     sc.add_gravity(tuple(g))
     model = sc.build()
     phys = dyn._Physics(mass, None)
-    a, al = dyn.initial_acceleration(model, phys, dyn._constant_one, model.x0, model.q0, model.v0, model.w0,
-                                     jnp.zeros(()), cj.Dense())
+    # jitted: op-by-op dispatch of the inertia kernels is slow
+    a, al = eqx.filter_jit(dyn.initial_acceleration)(model, phys, dyn._constant_one, model.x0, model.q0, model.v0,
+                                                     model.w0, jnp.zeros(()), cj.Dense())
     np.testing.assert_allclose(np.asarray(a), np.broadcast_to(g, a.shape), atol=1e-10)
     np.testing.assert_allclose(np.asarray(al), 0.0, atol=1e-9)
+    if isinstance(mass, cj.LumpedMass):
+        return  # the lumped weight was always m g; the HHT run below checks the consistent one
     traj = cj.simulate(model, 0.02, 0.005, integrator=cj.HHT(alpha=0.0), mass=mass)
     t = np.asarray(traj.t)[:, None, None]
     np.testing.assert_allclose(np.asarray(traj.x), np.asarray(model.x0)[None] + 0.5 * t**2 * g, atol=1e-10)

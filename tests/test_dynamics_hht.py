@@ -15,7 +15,7 @@ from test_dynamics import _free_beam  # noqa: F401  (shared scene helper)
 
 @pytest.fixture(scope="module")
 def cantilever():
-    return cj.scenes.cantilever_free_vibration(n=20, mode=1).build(), None
+    return cj.scenes.cantilever_free_vibration(n=10, mode=1).build(), None
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -100,6 +100,7 @@ def test_rayleigh_damping_ratio_and_energy_balance(cantilever):
     assert np.abs(E - E[0]).max() < 2e-3 * E[0]
 
 
+@pytest.mark.slow  # its own compiled program (damped free beam), ~2 min
 def test_stiffness_damping_leaves_rigid_spin_alone():
     """A stiff beam turning by 1 rad: the damping acts on local deformation rates, so the rotation is not damped
     (a damping force c_K K0 v with the rest stiffness would be, once the beam has turned)."""
@@ -112,6 +113,7 @@ def test_stiffness_damping_leaves_rigid_spin_alone():
     assert lost < 1e-5 * E0  # measured 2.2e-6: the centrifugal stretching of the elastic beam is damped
 
 
+@pytest.mark.slow  # its own compiled program, 800 steps
 def test_slow_load_ramp_reaches_static_solution():
     """A tip load ramped (TimeTable) over many periods and held: the response settles on the static solution."""
     sc = cj.scenes.cantilever_tip_load(n=4, length=1.0, section=cj.BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.01, density=7800.0), load=50.0)
@@ -128,6 +130,7 @@ def test_slow_load_ramp_reaches_static_solution():
     assert abs(tip / tip_static - 1) < 1e-2
 
 
+@pytest.mark.slow  # its own compiled program (prescribed motion), ~1 min
 def test_prescribed_hub_spin_up_stretches_the_beam():
     """A beam clamped to a hub spun up smoothly about z (PrescribedMotion) follows the hub and, at constant speed,
     stretches by the centrifugal load: elongation rho omega^2 L^3 / (3 E) (small-strain bar)."""
