@@ -13,9 +13,12 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
-# The longest files (mostly compile time) go first, so that with `-n 2 --dist loadfile` the two workers do not end
-# with one long file running alone (xdist keeps this order only with --no-loadscope-reorder, set in
-# pyproject.toml; by default it sorts files by their number of tests). Order of the rest unchanged.
+# The longest files (mostly compile time) first. NOTE: under `-n 2 --dist loadfile` xdist re-sorts files by their
+# number of tests unless `--no-loadscope-reorder` is given, so this order only holds for runs without xdist. With
+# `--no-loadscope-reorder` (tried 2026-12-14) a worker crashed twice in two full runs with a segfault inside XLA's
+# compile of a solve_static / arc_length program in test_statics.py, which then ran after the long dynamics files in
+# the same process (test_statics.py alone passes): suspected heap corruption from an earlier test, not yet found,
+# so the option is not used.
 _LONG_FIRST = (
     "test_dynamics_hht.py",
     "test_diffrax.py",
