@@ -683,7 +683,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk[None], ovi)
             f = _node_inertia_force(mi, Ji, w[0], a[0], al[0])
             f = f - alpha * _transport_moments(gi[None], q0[None], qq)[0]
-            if physics.damping is not None and physics.damping.mass != 0.0:
+            if physics.damping is not None and _may_be_nonzero(physics.damping.mass):
                 f = f + (1.0 + alpha) * physics.damping.mass * jnp.concatenate([mi * v[0], Ji @ w[0]])
             return f
 
@@ -696,7 +696,10 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
 
         has_elem = model.beams is not None and (
             physics.mass.has_element_term
-            or (physics.damping is not None and (physics.damping.stiffness != 0.0 or physics.damping.mass != 0.0))
+            or (
+                physics.damping is not None
+                and (_may_be_nonzero(physics.damping.stiffness) or _may_be_nonzero(physics.damping.mass))
+            )
         )
         if has_elem:
             conn = model.beams.nodes.array
@@ -712,9 +715,9 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
                     # the consistent weight depends on the configuration: its load stiffness, HHT-weighted
                     f = f - (1.0 + alpha) * beam_element.gravity_force(xx, qq, ref, sec, model.gravity)
                     f = f + physics.element_inertia_one(xx, qq, v, w, a, al, ref, sec)
-                    if physics.damping is not None and physics.damping.mass != 0.0:
+                    if physics.damping is not None and _may_be_nonzero(physics.damping.mass):
                         f = f + (1.0 + alpha) * physics.damping.mass * physics.element_momentum_one(xx, qq, v, w, ref, sec)
-                if physics.damping is not None and physics.damping.stiffness != 0.0:
+                if physics.damping is not None and _may_be_nonzero(physics.damping.stiffness):
                     f = f + (1.0 + alpha) * _stiffness_damping_element(xx, qq, v, w, ref, sec, physics.damping.stiffness)
                 return f
 
