@@ -1231,8 +1231,7 @@ def simulate(
                 raise ValueError(f"PrescribedMotion: unknown node id {node!r}")
             if np.any(g2f[node] >= 0):
                 raise ValueError(f"PrescribedMotion: node {node} must have all six dofs fixed (Scene.fix(node))")
-    if not isinstance(progress_meter, AbstractProgressMeter):
-        raise ValueError(f"progress_meter must be a corojax progress meter (e.g. cj.TextProgressMeter()), got {progress_meter!r}")
+    progress.check(progress_meter)
     if progress_meter.enabled and not isinstance(integrator, (HHT, Midpoint)):
         raise ValueError("progress_meter applies to HHT and Midpoint; give diffrax's meter to cj.Diffrax(progress_meter=...)")
     linear_solver = default_solver() if linear_solver is None else linear_solver

@@ -82,6 +82,12 @@ class TqdmProgressMeter(AbstractProgressMeter):
         handle.close()
 
 
+def check(meter) -> None:
+    """``ValueError`` unless ``meter`` is a corojax progress meter (the ``progress_meter=`` arguments)."""
+    if not isinstance(meter, AbstractProgressMeter):
+        raise ValueError(f"progress_meter must be a corojax progress meter (e.g. cj.TextProgressMeter()), got {meter!r}")
+
+
 def _host_update(fraction) -> None:
     """Host side of the compiled callback: forward the (least advanced) fraction to the running meter."""
     if not _active:

@@ -398,8 +398,7 @@ def solve_static(
     validation.check_mechanism(model)
     if linear_solver is None:
         linear_solver = default_solver()
-    if not isinstance(progress_meter, AbstractProgressMeter):
-        raise ValueError(f"progress_meter must be a corojax progress meter (e.g. cj.TextProgressMeter()), got {progress_meter!r}")
+    progress.check(progress_meter)
     with progress.running(progress_meter, "solve_static load levels"):
         result = _solve_static_jit(
             model,
