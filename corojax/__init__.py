@@ -9,6 +9,7 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 from . import (  # noqa: E402
+    adjoint,
     assembly,
     batch,
     dynamics,
@@ -37,6 +38,7 @@ from .dynamics import (  # noqa: E402
     modes,
     simulate,
 )
+from .adjoint import CheckpointAdjoint  # noqa: E402
 from .compilation import enable_compilation_cache  # noqa: E402
 from .first_order import Diffrax  # noqa: E402
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
@@ -49,6 +51,7 @@ from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, SymmetricCRF
 __version__ = "0.1.0"
 
 __all__ = [
+    "CheckpointAdjoint",
     "PrescribedMotion",
     "dynamics",
     "simulate",

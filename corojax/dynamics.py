@@ -45,6 +45,14 @@ relations. The predictor assumes constant acceleration. On Newton failure the st
 ``max_cutbacks`` times), then grows back by doubling after each success; output times stay on the ``dt`` grid.
 The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node frames of step ``n + 1``.
 
+**Derivatives.** Every HHT step is differentiated implicitly (:mod:`corojax.adjoint`): Newton runs on
+``stop_gradient``-ed inputs and the step's solution carries ``du = -K^-1 dR/dtheta`` with the exact (autodiff)
+effective tangent, so trajectories are differentiable with respect to the Model's float leaves (a Scene built from
+traced values), the initial state, Rayleigh coefficients and ``alpha``: forward mode (``jax.jvp``/``jacfwd``) with
+the default adaptive march, forward and reverse mode (``jax.grad``) with ``HHT(adjoint=CheckpointAdjoint())``
+(fixed steps, checkpointed scans). Rayleigh coefficients given as Python numbers are static (a zero drops its
+term from the compiled program); JAX arrays are traced and keep their terms.
+
 **Midpoint** (:class:`Midpoint`): a variational midpoint rule on the rotation manifold that evaluates the
 kinetic energy and all forces at one configuration per step, the midpoint, so that it conserves linear and
 angular momentum exactly (to the Newton tolerance) with either mass model; HHT with ``alpha = 0`` (the trapezoidal
@@ -85,6 +93,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from . import assembly
 from . import rotations as rot
+from .adjoint import CheckpointAdjoint, implicit_step, march_fixed
 from .elements import beam as beam_element
 from .linalg import AbstractLinearSolver, default_solver, to_dense
 from .model import Model
@@ -173,10 +182,11 @@ class ConsistentMass(AbstractMass):
 
 class RayleighDamping(eqx.Module):
     """Rayleigh damping ``c_M M + c_K K`` (``mass`` in 1/s, ``stiffness`` in s); stiffness part on the local
-    deformation rates (objective). Both default to 0."""
+    deformation rates (objective). Both default to 0. A Python number is static (a zero compiles no term); a JAX
+    array (e.g. a traced value under ``jax.grad``/``vmap``) is traced and its term is always compiled."""
 
-    mass: float = 0.0
-    stiffness: float = 0.0
+    mass: float | Array = 0.0
+    stiffness: float | Array = 0.0
 
 
 def _may_be_nonzero(c) -> bool:
@@ -531,6 +541,10 @@ class HHT(AbstractIntegrator):
       scaled increment is ``<= increment_tol`` (translations over the model length, rotations in radians). A
       float32 model uses at least ``1e3 eps`` and ``1e2 eps`` (its round-off floor).
     - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: step halvings allowed per step.
+    - ``adjoint``: ``None`` (default): adaptive steps with cut-backs, differentiable in forward mode
+      (``jax.jvp``/``jacfwd``); :class:`~corojax.CheckpointAdjoint`: fixed steps of ``dt`` (no cut-backs) in
+      checkpointed scans, differentiable in forward and reverse mode (``jax.grad``) with memory bounded by the
+      saved rows. Either way each step is differentiated implicitly (:mod:`corojax.adjoint`), never through Newton.
     """
 
     alpha: float | Array = -0.1
@@ -539,8 +553,11 @@ class HHT(AbstractIntegrator):
     increment_tol: float = 1e-8
     max_iterations: int = 12
     max_cutbacks: int = 8
+    adjoint: CheckpointAdjoint | None = None
 
     def __check_init__(self):
+        if self.adjoint is not None and not isinstance(self.adjoint, CheckpointAdjoint):
+            raise ValueError(f"HHT adjoint must be cj.CheckpointAdjoint(...) or None, got {self.adjoint!r}")
         if isinstance(self.alpha, jax.core.Tracer):
             return
         if not (-1.0 / 3.0 - 1e-12 <= float(self.alpha) <= 0.0):
@@ -649,7 +666,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk[None], ovi)
             f = _node_inertia_force(mi, Ji, w[0], a[0], al[0])
             f = f - alpha * _transport_moments(gi[None], q0[None], qq)[0]
-            if physics.damping is not None and physics.damping.mass != 0.0:
+            if physics.damping is not None and _may_be_nonzero(physics.damping.mass):
                 f = f + (1.0 + alpha) * physics.damping.mass * jnp.concatenate([mi * v[0], Ji @ w[0]])
             return f
 
@@ -662,7 +679,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
 
         has_elem = model.beams is not None and (
             physics.mass.has_element_term
-            or (physics.damping is not None and (physics.damping.stiffness != 0.0 or physics.damping.mass != 0.0))
+            or (physics.damping is not None and (_may_be_nonzero(physics.damping.stiffness) or _may_be_nonzero(physics.damping.mass)))
         )
         if has_elem:
             conn = model.beams.nodes.array
@@ -676,9 +693,9 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
                 f = jnp.zeros((12,), dtype)
                 if physics.mass.has_element_term:
                     f = f + physics.element_inertia_one(xx, qq, v, w, a, al, ref, sec)
-                    if physics.damping is not None and physics.damping.mass != 0.0:
+                    if physics.damping is not None and _may_be_nonzero(physics.damping.mass):
                         f = f + (1.0 + alpha) * physics.damping.mass * physics.element_momentum_one(xx, qq, v, w, ref, sec)
-                if physics.damping is not None and physics.damping.stiffness != 0.0:
+                if physics.damping is not None and _may_be_nonzero(physics.damping.stiffness):
                     f = f + (1.0 + alpha) * _stiffness_damping_element(xx, qq, v, w, ref, sec, physics.damping.stiffness)
                 return f
 
@@ -724,6 +741,26 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         v, w, a, al = rates
         return _NodeData(x, q, v, w, a, al), g1, it, status
 
+    def step(start: _NodeData, g_start, h, t1):
+        """:func:`newton` with exact derivatives by the implicit function theorem (:func:`implicit_step`)."""
+
+        def solve():
+            new, g1, it, status = newton(start, g_start, h, t1)
+            return (new, g1), (it, status)
+
+        def post(solution, du):
+            x, q = assembly.apply_increment(model, solution[0].x, solution[0].q, du)
+            r, _, g1, rates = residual(start, g_start, x, q, h, t1)
+            return r, (_NodeData(x, q, *rates), g1)
+
+        def exact_tangent(solution):
+            x, q = solution[0].x, solution[0].q
+            stiffness = assembly.tangent_values(model, x, q, load(t1), AutodiffTangent())
+            return (1.0 + alpha) * stiffness + dynamic_tangent(start, g_start, x, q, h, t1)
+
+        (new, g1), (it, status) = implicit_step(solve, post, exact_tangent, linear_solver, d.pattern(), d.n_free)
+        return new, g1, it, status
+
     def applied_work(state, s_factor, du6):
         """Work of the applied loads (gravity excluded: it has a potential) at ``state`` over ``du6`` (n, 6)."""
         fe = assembly.external_force(model, state.q, s_factor, jnp.zeros_like(s_factor)).reshape(model.n_nodes, 6)
@@ -756,7 +793,10 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
     )
     start = _NodeData(x0, q0, v0, w0, a0, al0)
     g0, _ = g_of(x0, q0, v0, w0, t0)
-    outs = _march(newton, _bookkeeping, start, g0, dt, n_save, save_every, hht.max_cutbacks)
+    if hht.adjoint is None:
+        outs = _march(step, _bookkeeping, start, g0, dt, n_save, save_every, hht.max_cutbacks)
+    else:
+        outs = march_fixed(step, _bookkeeping, start, g0, dt, n_save, save_every, hht.adjoint.levels)
     return _trajectory(model, physics, start, outs)
 
 
@@ -1192,7 +1232,8 @@ def simulate(
         load,
         jnp.asarray(dt, model.dtype),
         n_steps // save_every,
-        jnp.asarray(save_every),
+        # the adjoint's scans need a static number of steps per row
+        save_every if isinstance(integrator, HHT) and integrator.adjoint is not None else jnp.asarray(save_every),
         linear_solver,
     )
     if throw:

@@ -1,0 +1,107 @@
+"""Exact gradients of trajectory functionals through HHT (corojax/adjoint.py): reverse mode through the checkpointed
+fixed-step march, forward mode through the default adaptive march, both against central finite differences.
+
+Two compiled programs serve every check: ``jit(vmap(value_and_grad))`` of the misfit (reverse mode, evaluated on
+the parameters and their central-difference neighbours in one batch) and ``jit(jacfwd)`` of (misfit, final
+energy) (forward mode). Fixed steps and a tight Newton tolerance make the discrete trajectory a smooth function of
+the parameters, so central differences resolve its derivative."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import corojax as cj
+
+# theta = (E (Pa), Rayleigh c_M (1/s), Rayleigh c_K (s), initial angle below the horizontal (rad),
+#          initial angular velocity about y (rad/s))
+THETA = np.array([5.0e6, 0.5, 2.0e-3, 0.3, 0.4])
+STEPS_FD = 1e-4 * THETA  # central-difference steps
+T_END, DT, SAVE_EVERY = 0.08, 0.008, 2
+TOL = dict(tol=1e-14, increment_tol=1e-12)
+
+
+def pendulum(E, angle, omega) -> cj.Model:
+    """A flexible pendulum of 2 elements (1 m, radius 2 cm) hinged about y, released at ``angle`` spinning at
+    ``omega`` about y; every float is a traced parameter."""
+    sec = cj.BeamSection.circle(E=E, nu=0.5, radius=0.02, density=1100.0)
+    sc = cj.Scene()
+    tip = jnp.stack([jnp.cos(angle), jnp.zeros_like(angle), -jnp.sin(angle)])
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], tip, n=2, section=sec, up=(0.0, 0.0, 1.0))
+    sc.fix(ids[0], "x y z rx rz")
+    sc.add_gravity((0.0, 0.0, -9.81))
+    sc.set_rigid_velocity(angular_velocity=jnp.stack([jnp.zeros_like(omega), omega, jnp.zeros_like(omega)]))
+    return sc.build()
+
+
+MEASURED = np.array([[0.95, 0.0, -0.3]]) + np.linspace(0.0, 0.1, int(round(T_END / DT / SAVE_EVERY)) + 1)[:, None]
+
+
+def trajectory(theta, adjoint):
+    damping = cj.RayleighDamping(mass=theta[1], stiffness=theta[2])
+    hht = cj.HHT(alpha=-0.1, adjoint=adjoint, **TOL)
+    model = pendulum(theta[0], theta[3], theta[4])
+    return cj.simulate(model, T_END, DT, integrator=hht, damping=damping, save_every=SAVE_EVERY)
+
+
+def misfit_and_energy(theta, adjoint):
+    """Mean squared distance of the tip path to ``MEASURED`` and the total energy at the final time."""
+    traj = trajectory(theta, adjoint)
+    return jnp.mean(jnp.sum((traj.x[:, -1] - MEASURED) ** 2, axis=-1)), traj.energy[-1]
+
+
+@pytest.fixture(scope="module")
+def reverse():
+    """Reverse mode (checkpointed fixed steps) at THETA and its central-difference neighbours, one batch."""
+    points = [THETA] + [THETA + s * STEPS_FD[i] * np.eye(5)[i] for i in range(5) for s in (1.0, -1.0)]
+    fun = jax.jit(jax.vmap(jax.value_and_grad(misfit_and_energy, has_aux=True), in_axes=(0, None)))
+    (values, energies), grads = fun(jnp.asarray(np.stack(points)), cj.CheckpointAdjoint(levels=2))
+    values, energies = np.asarray(values), np.asarray(energies)
+    fd = (values[1::2] - values[2::2]) / (2.0 * STEPS_FD)
+    fd_energy = (energies[1::2] - energies[2::2]) / (2.0 * STEPS_FD)
+    return np.asarray(grads), fd, fd_energy
+
+
+@pytest.fixture(scope="module")
+def forward():
+    """Forward mode through the default (adaptive) march: Jacobian of (misfit, final energy), (2, 5)."""
+    jac = jax.jit(jax.jacfwd(lambda t: jnp.stack(misfit_and_energy(t, None))))(jnp.asarray(THETA))
+    return np.asarray(jac)
+
+
+def test_reverse_matches_central_differences(reverse):
+    grads, fd, _ = reverse
+    assert np.all(np.abs(fd) > 0)
+    np.testing.assert_allclose(grads[0], fd, rtol=1e-6)
+
+
+def test_forward_matches_central_differences(forward, reverse):
+    _, fd, fd_energy = reverse
+    np.testing.assert_allclose(forward[0], fd, rtol=1e-6)
+    np.testing.assert_allclose(forward[1], fd_energy, rtol=1e-6, atol=1e-9 * np.abs(fd_energy).max())
+
+
+def test_forward_equals_reverse_and_vmap_items(forward, reverse):
+    """jacfwd (adaptive march, unbatched) equals the reverse-mode gradient of the vmapped, checkpointed march."""
+    grads, _, _ = reverse
+    np.testing.assert_allclose(grads[0], forward[0], rtol=1e-9)
+    # every batch item is the gradient at its own point: neighbours differ from the centre by O(step)
+    assert np.all(np.abs(grads[1:] - grads[0]) < 1e-2 * np.abs(grads[0]))
+    assert not np.allclose(grads[1], grads[0], rtol=1e-12, atol=0.0)
+
+
+def test_newton_failure_is_a_status():
+    """A fixed-step march whose Newton cannot converge reports step_failed and holds the last state (no NaN)."""
+    model = pendulum(jnp.asarray(5e6), jnp.asarray(0.3), jnp.asarray(0.0))
+    hht = cj.HHT(adjoint=cj.CheckpointAdjoint(levels=1), max_iterations=1, **TOL)
+    traj = cj.simulate(model, 0.02, 0.01, integrator=hht, throw=False)
+    assert traj.status == cj.RESULTS.step_failed
+    assert not bool(np.any(np.asarray(traj.converged[1:])))
+    assert np.all(np.isfinite(np.asarray(traj.x)))
+    np.testing.assert_array_equal(np.asarray(traj.x[-1]), np.asarray(traj.x[0]))
+    with pytest.raises(cj.SolverError):
+        cj.simulate(model, 0.02, 0.01, integrator=hht)
+    with pytest.raises(ValueError, match="levels"):
+        cj.CheckpointAdjoint(levels=-1)
+    with pytest.raises(ValueError, match="adjoint"):
+        cj.HHT(adjoint="checkpoint")
