@@ -1,8 +1,8 @@
 """Memory and time of reverse-mode gradients through HHT versus the number of steps (``cj.CheckpointAdjoint``).
 
-A flexible pendulum of 2 elements (1 m, hinged, released at 0.3 rad below the horizontal), Rayleigh damping,
-HHT alpha = -0.1 with fixed steps; the functional is the mean squared distance of the tip path (100 saved rows) to
-a reference path, differentiated by ``jax.value_and_grad`` with respect to ``(E, c_M, c_K, angle)``. For every
+A flexible pendulum of 2 elements (1 m, hinged, released at 0.3 rad below the horizontal), HHT alpha = -0.1
+with fixed steps; the functional is the mean squared distance of the tip path (100 saved rows) to a reference
+path, differentiated by ``jax.value_and_grad`` with respect to ``(E, angle)``. For every
 ``(steps, levels)`` a fresh subprocess compiles the gradient once (compile time apart), then times calls and
 reports its peak resident set size (``resource.getrusage``, which includes compilation), the RSS growth during
 the gradient calls and XLA's own buffer estimate of the compiled program (``memory_analysis``: temporaries, the
@@ -54,13 +54,11 @@ def child(steps: int, levels: int) -> dict:
     t_end = steps * DT
 
     def misfit(theta):
-        damping = cj.RayleighDamping(mass=theta[1], stiffness=theta[2])
-        traj = cj.simulate(pendulum(theta[0], theta[3]), t_end, DT, integrator=hht, damping=damping,
-                           save_every=steps // ROWS)
+        traj = cj.simulate(pendulum(theta[0], theta[1]), t_end, DT, integrator=hht, save_every=steps // ROWS)
         reference = jnp.stack([jnp.cos(traj.t), jnp.zeros_like(traj.t), -jnp.sin(traj.t)], axis=1)
         return jnp.mean(jnp.sum((traj.x[:, -1] - reference) ** 2, axis=-1))
 
-    theta = jnp.asarray([5.0e6, 0.5, 1.0e-4, 0.3])
+    theta = jnp.asarray([5.0e6, 0.3])
     t0 = time.perf_counter()
     compiled = jax.jit(jax.value_and_grad(misfit)).lower(theta).compile()
     compile_s = time.perf_counter() - t0

@@ -50,7 +50,7 @@ class CheckpointAdjoint(eqx.Module):
       memory ~ ``k (steps per row)^(1/k)`` states, ``k`` recomputations.
     """
 
-    levels: int = 2
+    levels: int = eqx.field(default=2, static=True)
 
     def __check_init__(self):
         if not (isinstance(self.levels, int) and self.levels >= 0):

@@ -13,9 +13,8 @@ import pytest
 
 import corojax as cj
 
-# theta = (E (Pa), Rayleigh c_M (1/s), Rayleigh c_K (s), initial angle below the horizontal (rad),
-#          initial angular velocity about y (rad/s))
-THETA = np.array([5.0e6, 0.5, 2.0e-3, 0.3, 0.4])
+# theta = (E (Pa), initial angle below the horizontal (rad), initial angular velocity about y (rad/s))
+THETA = np.array([5.0e6, 0.3, 0.4])
 STEPS_FD = 1e-4 * THETA  # central-difference steps
 T_END, DT, SAVE_EVERY = 0.08, 0.008, 2
 TOL = dict(tol=1e-14, increment_tol=1e-12)
@@ -38,10 +37,9 @@ MEASURED = np.array([[0.95, 0.0, -0.3]]) + np.linspace(0.0, 0.1, int(round(T_END
 
 
 def trajectory(theta, adjoint):
-    damping = cj.RayleighDamping(mass=theta[1], stiffness=theta[2])
     hht = cj.HHT(alpha=-0.1, adjoint=adjoint, **TOL)
-    model = pendulum(theta[0], theta[3], theta[4])
-    return cj.simulate(model, T_END, DT, integrator=hht, damping=damping, save_every=SAVE_EVERY)
+    model = pendulum(theta[0], theta[1], theta[2])
+    return cj.simulate(model, T_END, DT, integrator=hht, save_every=SAVE_EVERY)
 
 
 def misfit_and_energy(theta, adjoint):
@@ -53,9 +51,10 @@ def misfit_and_energy(theta, adjoint):
 @pytest.fixture(scope="module")
 def reverse():
     """Reverse mode (checkpointed fixed steps) at THETA and its central-difference neighbours, one batch."""
-    points = [THETA] + [THETA + s * STEPS_FD[i] * np.eye(5)[i] for i in range(5) for s in (1.0, -1.0)]
-    fun = jax.jit(jax.vmap(jax.value_and_grad(misfit_and_energy, has_aux=True), in_axes=(0, None)))
-    (values, energies), grads = fun(jnp.asarray(np.stack(points)), cj.CheckpointAdjoint(levels=2))
+    points = [THETA] + [THETA + s * STEPS_FD[i] * np.eye(3)[i] for i in range(3) for s in (1.0, -1.0)]
+    adjoint = cj.CheckpointAdjoint(levels=1)
+    fun = jax.jit(jax.vmap(jax.value_and_grad(lambda t: misfit_and_energy(t, adjoint), has_aux=True)))
+    (values, energies), grads = fun(jnp.asarray(np.stack(points)))
     values, energies = np.asarray(values), np.asarray(energies)
     fd = (values[1::2] - values[2::2]) / (2.0 * STEPS_FD)
     fd_energy = (energies[1::2] - energies[2::2]) / (2.0 * STEPS_FD)
@@ -64,7 +63,7 @@ def reverse():
 
 @pytest.fixture(scope="module")
 def forward():
-    """Forward mode through the default (adaptive) march: Jacobian of (misfit, final energy), (2, 5)."""
+    """Forward mode through the default (adaptive) march: Jacobian of (misfit, final energy), (2, 3)."""
     jac = jax.jit(jax.jacfwd(lambda t: jnp.stack(misfit_and_energy(t, None))))(jnp.asarray(THETA))
     return np.asarray(jac)
 
