@@ -45,12 +45,11 @@ relations. The predictor assumes constant acceleration. On Newton failure the st
 ``max_cutbacks`` times), then grows back by doubling after each success; output times stay on the ``dt`` grid.
 The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node frames of step ``n + 1``.
 
-**Derivatives.** Every HHT step is differentiated implicitly (:mod:`corojax.adjoint`): Newton runs on
-``stop_gradient``-ed inputs and the step's solution carries ``du = -K^-1 dR/dtheta`` with the exact (autodiff)
-effective tangent, so trajectories are differentiable with respect to the Model's float leaves (a Scene built from
-traced values), the initial state, Rayleigh coefficients and ``alpha``: forward mode (``jax.jvp``/``jacfwd``) with
-the default adaptive march, forward and reverse mode (``jax.grad``) with ``HHT(adjoint=CheckpointAdjoint())``
-(fixed steps, checkpointed scans). Rayleigh coefficients given as Python numbers are static (a zero drops its
+**Derivatives.** With ``HHT(adjoint=CheckpointAdjoint())`` (fixed steps, checkpointed scans) every step is
+differentiated implicitly (:mod:`corojax.adjoint`): Newton runs on ``stop_gradient``-ed inputs and the step's
+solution carries ``du = -K^-1 dR/dtheta`` with the exact (autodiff) effective tangent, so trajectories are
+differentiable, in forward and reverse mode, with respect to the Model's float leaves (a Scene built from traced
+values), the initial state, Rayleigh coefficients and ``alpha``. Rayleigh coefficients given as Python numbers are static (a zero drops its
 term from the compiled program); JAX arrays are traced and keep their terms.
 
 **Midpoint** (:class:`Midpoint`): a variational midpoint rule on the rotation manifold that evaluates the
@@ -541,10 +540,10 @@ class HHT(AbstractIntegrator):
       scaled increment is ``<= increment_tol`` (translations over the model length, rotations in radians). A
       float32 model uses at least ``1e3 eps`` and ``1e2 eps`` (its round-off floor).
     - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: step halvings allowed per step.
-    - ``adjoint``: ``None`` (default): adaptive steps with cut-backs, differentiable in forward mode
-      (``jax.jvp``/``jacfwd``); :class:`~corojax.CheckpointAdjoint`: fixed steps of ``dt`` (no cut-backs) in
-      checkpointed scans, differentiable in forward and reverse mode (``jax.grad``) with memory bounded by the
-      saved rows. Either way each step is differentiated implicitly (:mod:`corojax.adjoint`), never through Newton.
+    - ``adjoint``: ``None`` (default): adaptive steps with cut-backs, as before (forward mode differentiates
+      through the Newton iterations); :class:`~corojax.CheckpointAdjoint`: fixed steps of ``dt`` (no cut-backs) in
+      checkpointed scans, each step differentiated implicitly (:mod:`corojax.adjoint`, never through Newton), in
+      forward and reverse mode (``jax.jvp``/``jacfwd``/``jax.grad``) with memory bounded by the saved rows.
     """
 
     alpha: float | Array = -0.1
@@ -679,7 +678,8 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
 
         has_elem = model.beams is not None and (
             physics.mass.has_element_term
-            or (physics.damping is not None and (_may_be_nonzero(physics.damping.stiffness) or _may_be_nonzero(physics.damping.mass)))
+            or (physics.damping is not None
+                and (_may_be_nonzero(physics.damping.stiffness) or _may_be_nonzero(physics.damping.mass)))
         )
         if has_elem:
             conn = model.beams.nodes.array
@@ -794,7 +794,9 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
     start = _NodeData(x0, q0, v0, w0, a0, al0)
     g0, _ = g_of(x0, q0, v0, w0, t0)
     if hht.adjoint is None:
-        outs = _march(step, _bookkeeping, start, g0, dt, n_save, save_every, hht.max_cutbacks)
+        # unchanged default: forward mode differentiates through the Newton iterations (use an adjoint for exact,
+        # implicit step derivatives; switching the default to ``step`` is one word, once its tests ran on main)
+        outs = _march(newton, _bookkeeping, start, g0, dt, n_save, save_every, hht.max_cutbacks)
     else:
         outs = march_fixed(step, _bookkeeping, start, g0, dt, n_save, save_every, hht.adjoint.levels)
     return _trajectory(model, physics, start, outs)

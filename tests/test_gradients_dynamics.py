@@ -1,5 +1,5 @@
-"""Exact gradients of trajectory functionals through HHT (corojax/adjoint.py): reverse mode through the checkpointed
-fixed-step march, forward mode through the default adaptive march, both against central finite differences.
+"""Exact gradients of trajectory functionals through HHT (corojax/adjoint.py): reverse and forward mode through the
+checkpointed fixed-step march (implicit step derivatives), both against central finite differences.
 
 Two compiled programs serve every check: ``jit(vmap(value_and_grad))`` of the misfit (reverse mode, evaluated on
 the parameters and their central-difference neighbours in one batch) and ``jit(jacfwd)`` of (misfit, final
@@ -63,8 +63,9 @@ def reverse():
 
 @pytest.fixture(scope="module")
 def forward():
-    """Forward mode through the default (adaptive) march: Jacobian of (misfit, final energy), (2, 3)."""
-    jac = jax.jit(jax.jacfwd(lambda t: jnp.stack(misfit_and_energy(t, None))))(jnp.asarray(THETA))
+    """Forward mode (checkpointed fixed steps): Jacobian of (misfit, final energy), (2, 3)."""
+    adjoint = cj.CheckpointAdjoint(levels=1)
+    jac = jax.jit(jax.jacfwd(lambda t: jnp.stack(misfit_and_energy(t, adjoint))))(jnp.asarray(THETA))
     return np.asarray(jac)
 
 
@@ -81,7 +82,7 @@ def test_forward_matches_central_differences(forward, reverse):
 
 
 def test_forward_equals_reverse_and_vmap_items(forward, reverse):
-    """jacfwd (adaptive march, unbatched) equals the reverse-mode gradient of the vmapped, checkpointed march."""
+    """jacfwd (unbatched) equals the reverse-mode gradient of the vmapped march."""
     grads, _, _ = reverse
     np.testing.assert_allclose(grads[0], forward[0], rtol=1e-9)
     # every batch item is the gradient at its own point: neighbours differ from the centre by O(step)
