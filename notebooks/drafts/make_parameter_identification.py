@@ -37,7 +37,7 @@ import corojax as cj
 
 TRUE = np.array([5.0e6, 0.8, 4.0e-3])  # E (Pa), c_M (1/s), c_K (s)
 T_END, DT, SAVE_EVERY = 1.0, 0.005, 2   # 200 HHT steps, 101 saved rows
-HHT = cj.HHT(alpha=-0.1, tol=1e-12)
+HHT = cj.HHT(alpha=-0.1, tol=1e-12, adjoint=cj.CheckpointAdjoint(levels=0))  # implicit step derivatives
 
 
 def tip_path(theta):
