@@ -47,8 +47,9 @@ def test_list_and_bad_input(capsys):
 
 def test_simulate_pendulum_json_and_plot(tmp_path, capsys):
     png = tmp_path / "pendulum.png"
+    # lumped mass: this checks the command's plumbing; its program compiles ~4x faster than the consistent one
     code = cli.main(["simulate", "flexible-pendulum", "--elements", "3", "--t-end", "0.5", "--dt", "0.01",
-                     "--json", "--plot", str(png), "--vtk", str(tmp_path / "swing"), "--progress"])
+                     "--mass", "lumped", "--json", "--plot", str(png), "--vtk", str(tmp_path / "swing"), "--progress"])
     assert code == 0
     captured = capsys.readouterr()
     out = json.loads(captured.out)

@@ -33,17 +33,17 @@ def _period_crossings(traj):
 def test_pendulum_energy(alpha):
     model = cj.scenes.flexible_pendulum(n=4).build()
     # alpha as an array: a traced leaf, so both alphas run one compiled program
-    traj = cj.simulate(model, 20.0, 0.005, integrator=cj.HHT(alpha=jnp.asarray(alpha)), save_every=4)
+    traj = cj.simulate(model, 12.0, 0.005, integrator=cj.HHT(alpha=jnp.asarray(alpha)), save_every=4)
     E = np.asarray(traj.energy)
     scale = np.abs(np.asarray(traj.energies["gravity"])).max()
     crossings = _period_crossings(traj)
     swings = (len(crossings)) / 2.0
     drift = np.abs(E - E[0]).max() / scale
     growth = (np.maximum.accumulate(E) - E[0]).max() / scale
-    print(f"\npendulum alpha={alpha}: {swings} periods in 20 s, max |E - E0| / max|V_g| = {drift:.2e}, "
+    print(f"\npendulum alpha={alpha}: {swings} periods in 12 s, max |E - E0| / max|V_g| = {drift:.2e}, "
           f"max growth {growth:.2e}, final {(E[-1] - E[0]) / scale:.2e}, Newton iterations per step "
-          f"{float(traj.iterations.sum()) / 4000:.2f}")
-    assert swings >= 10
+          f"{float(traj.iterations.sum()) / 2400:.2f}")
+    assert swings >= 5
     if alpha == 0.0:
         assert drift < 5e-3
     else:

@@ -8,18 +8,17 @@ def code(s): cells.append({"cell_type": "code", "id": f"cell-{len(cells)}", "met
                            "source": s.strip("\n").splitlines(True)})
 
 md(r"""
-# Parameter identification: stiffness and Rayleigh damping of a flexible pendulum
+# Parameter identification: stiffness and damping of a flexible pendulum
 
-A soft rod (1 m, radius 2 cm, 3 elements) hinged at one end swings under gravity and bends while it swings. We
-"measure" its tip trajectory (a simulation with the true parameters plus 1% noise, fixed seed) and recover
-Young's modulus `E` and both Rayleigh coefficients (`c_M`, mass-proportional, and `c_K`, stiffness-proportional)
-from a start 30% off, with a Levenberg-Marquardt least-squares solver (optimistix).
+A soft rod (1 m, radius 2 cm, 3 elements, lumped mass) hinged at one end swings under gravity and bends while it
+swings. We "measure" its tip trajectory (a simulation with the true parameters plus 1% noise, fixed seed) and
+recover Young's modulus `E` and the mass-proportional Rayleigh damping coefficient `c_M` from a start 30% off, with
+a Levenberg-Marquardt least-squares solver (optimistix).
 
-The residuals are the tip positions of every saved row minus the measurements. Their Jacobian with respect to the
-three parameters comes from forward-mode differentiation through the HHT integrator: every time step is
-differentiated implicitly (`du = -K^-1 dR/dtheta` with the exact effective tangent), never through its Newton
-iterations, so three tangents cost three linear solves per step with the factorization Newton already has. The
-whole fit (simulation, Jacobian, solver iterations) is one compiled program.
+The residuals are the tip positions of every saved row minus the measurements. Their derivatives with respect to
+the parameters come from differentiation through the HHT integrator with `cj.CheckpointAdjoint`: every time step
+is differentiated implicitly (`du = -K^-1 dR/dtheta` with the exact effective tangent), never through its Newton
+iterations. The whole fit (simulations, derivatives, solver iterations) is one compiled program.
 """)
 code(r"""
 import time
@@ -35,16 +34,17 @@ import optimistix as optx
 
 import corojax as cj
 
-TRUE = np.array([5.0e6, 0.8, 4.0e-3])  # E (Pa), c_M (1/s), c_K (s)
+TRUE = np.array([5.0e6, 0.8])  # E (Pa), c_M (1/s)
 T_END, DT, SAVE_EVERY = 1.0, 0.005, 2   # 200 HHT steps, 101 saved rows
 HHT = cj.HHT(alpha=-0.1, tol=1e-12, adjoint=cj.CheckpointAdjoint(levels=0))  # implicit step derivatives
 
 
 def tip_path(theta):
-    # tip positions (rows, 3) for theta = (E, c_M, c_K); the scene is built from the traced E
+    # tip positions (rows, 3) for theta = (E, c_M); the scene is built from the traced E
     sc = cj.scenes.flexible_pendulum(n=3, E=theta[0])
-    damping = cj.RayleighDamping(mass=theta[1], stiffness=theta[2])
-    traj = cj.simulate(sc.build(), T_END, DT, integrator=HHT, damping=damping, save_every=SAVE_EVERY, throw=False)
+    damping = cj.RayleighDamping(mass=theta[1])
+    traj = cj.simulate(sc.build(), T_END, DT, integrator=HHT, mass=cj.LumpedMass(), damping=damping,
+                       save_every=SAVE_EVERY, throw=False)
     return traj.t, traj.x[:, -1]
 """)
 md(r"""
@@ -68,7 +68,7 @@ residuals are divided by the noise level. The solver stops when the relative cha
 cost is below `1e-8`.
 """)
 code(r"""
-THETA0 = TRUE * np.array([1.3, 0.7, 1.3])  # 30% off
+THETA0 = TRUE * np.array([1.3, 0.7])  # 30% off
 
 
 def residuals(p, args):
@@ -79,20 +79,27 @@ def residuals(p, args):
 
 solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)
 t0 = time.perf_counter()
-sol = jax.jit(lambda p: optx.least_squares(residuals, solver, p, has_aux=True, max_steps=50, throw=False))(
-    jnp.ones(3))
-fitted = np.asarray(sol.value) * THETA0
-print(f"fit in {time.perf_counter() - t0:.1f} s (compile included), {int(sol.stats['num_steps'])} steps, {sol.result}")
-for name, true, start, found in zip(("E", "c_M", "c_K"), TRUE, THETA0, fitted):
+
+
+@jax.jit
+def fit(p0):
+    sol = optx.least_squares(residuals, solver, p0, has_aux=True, max_steps=50, throw=False)
+    return sol.value, sol.aux, sol.stats["num_steps"], sol.result
+
+
+value, path, steps, result = fit(jnp.ones(2))
+fitted = np.asarray(value) * THETA0
+print(f"fit in {time.perf_counter() - t0:.1f} s (compile included), {int(steps)} steps, {result}")
+for name, true, start, found in zip(("E", "c_M"), TRUE, THETA0, fitted):
     print(f"{name:4s} true {true:.5g}  start {start:.5g}  fitted {found:.5g}  error {100 * (found / true - 1):+.3f}%")
-assert sol.result == optx.RESULTS.successful
+assert result == optx.RESULTS.successful
 assert np.all(np.abs(fitted / TRUE - 1.0) < 0.01), "identification missed a parameter by more than 1%"
 """)
 md(r"""
 ## Fitted versus measured trajectories
 """)
 code(r"""
-path = np.asarray(sol.aux)
+path = np.asarray(path)
 start_path = np.asarray(simulate_tip(jnp.asarray(THETA0))[1])
 fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
 for ax, k, label in zip(axes, (0, 2), ("x", "z")):
