@@ -34,12 +34,13 @@ _LONG_FIRST = (
 )
 
 
-# Tests marked `slow` (long horizons or a compiled program of their own; ~10 min together on 2 cores) are kept
+# Tests marked `slow` (long horizons or a compiled program of their own; ~12 min together on 2 cores) are kept
 # out of the default run by `-m 'not slow'` in pyproject.toml; `pytest -m slow` runs them:
 #   test_diffrax.py::test_gradient_matches_finite_differences, test_dynamics_hht.py::
 #   test_stiffness_damping_leaves_rigid_spin_alone, ::test_slow_load_ramp_reaches_static_solution,
 #   test_dynamics_midpoint.py::test_midpoint_order_two, test_dynamics_hht.py::
-#   test_prescribed_hub_spin_up_stretches_the_beam, test_diffrax.py::test_rates_match_initial_acceleration[consistent]
+#   test_prescribed_hub_spin_up_stretches_the_beam, test_diffrax.py::test_rates_match_initial_acceleration[consistent],
+#   test_dynamics.py::test_time_response_matches_modes (2026-12-14: room for the HHT gradient tests)
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -146,6 +146,7 @@ def test_cantilever_frequencies_consistent_and_lumped(cantilever):
     assert np.all(errors["LumpedMass"] < 0.0) and np.all(np.abs(errors["LumpedMass"]) < 1e-2)
 
 
+@pytest.mark.slow  # ~150 s (a 20-element consistent-mass HHT program); CI time, see tests/conftest.py
 def test_time_response_matches_modes(cantilever):
     """Released with the velocity of closed-form mode k, the discrete modal coordinate oscillates at omega_k."""
     model, _ = cantilever
