@@ -42,20 +42,11 @@ def child(steps: int, levels: int) -> dict:
         with open("/proc/self/status") as f:
             return next(int(line.split()[1]) for line in f if line.startswith("VmRSS")) / 1024.0
 
-    def pendulum(E, angle):
-        sec = cj.BeamSection.circle(E=E, nu=0.5, radius=0.02, density=1100.0)
-        sc = cj.Scene()
-        tip = jnp.stack([jnp.cos(angle), jnp.zeros_like(angle), -jnp.sin(angle)])
-        ids = sc.add_beam_line([0.0, 0.0, 0.0], tip, n=2, section=sec, up=(0.0, 0.0, 1.0))
-        sc.fix(ids[0], "x y z rx rz")
-        sc.add_gravity((0.0, 0.0, -9.81))
-        return sc.build()
-
     hht = cj.HHT(alpha=-0.1, adjoint=cj.CheckpointAdjoint(levels=levels))
     t_end = steps * DT
 
     def misfit(theta):
-        traj = cj.simulate(pendulum(theta[0], theta[1]), t_end, DT, integrator=hht, save_every=steps // ROWS,
+        traj = cj.simulate(cj.scenes.flexible_pendulum(n=2, E=theta[0], angle=theta[1]).build(), t_end, DT, integrator=hht, save_every=steps // ROWS,
                            mass=cj.LumpedMass())
         reference = jnp.stack([jnp.cos(traj.t), jnp.zeros_like(traj.t), -jnp.sin(traj.t)], axis=1)
         return jnp.mean(jnp.sum((traj.x[:, -1] - reference) ** 2, axis=-1))

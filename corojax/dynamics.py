@@ -744,6 +744,13 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             values = values + assembly.beam_block_values(model, Ke)
         return values
 
+    def effective_tangent(start, g_start, x, q, h, t1, tangent):
+        """Values of ``dr/du``: ``(1 + alpha)`` times the stiffness tangent of ``tangent`` plus the inertia and damping
+        parts (:func:`dynamic_tangent`)."""
+        return (1.0 + alpha) * assembly.tangent_values(model, x, q, load(t1), tangent) + dynamic_tangent(
+            start, g_start, x, q, h, t1
+        )
+
     def newton(start: _NodeData, g_start, h, t1):
         """Newton on the HHT residual; the residual is evaluated once per iteration, at the top of the loop body
         (one copy of the force kernels in the compiled program), and the correction is skipped once converged."""
@@ -764,9 +771,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             done = (it > 0) & _converged(rnorm, dn, scale, tol, increment_tol) & ~bad
 
             def values():
-                return (1.0 + alpha) * assembly.tangent_values(model, x, q, load(t1), hht.tangent) + dynamic_tangent(
-                    start, g_start, x, q, h, t1
-                )
+                return effective_tangent(start, g_start, x, q, h, t1, hht.tangent)
 
             xn, qn, dn, it, status = _newton_correction(model, newton_solver, solver_state, x, q, r, dn, it, values, done, bad)
             return xn, qn, dn, g1, rates, it, done, status
@@ -792,9 +797,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             return r, (_NodeData(x, q, *rates), g1)
 
         def exact_tangent(solution):
-            x, q = solution[0].x, solution[0].q
-            stiffness = assembly.tangent_values(model, x, q, load(t1), AutodiffTangent())
-            return (1.0 + alpha) * stiffness + dynamic_tangent(start, g_start, x, q, h, t1)
+            return effective_tangent(start, g_start, solution[0].x, solution[0].q, h, t1, AutodiffTangent())
 
         (new, g1), (it, status) = implicit_step(solve, post, exact_tangent, linear_solver, d.pattern(), d.n_free)
         return new, g1, it, status
@@ -831,8 +834,8 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
     start = _NodeData(x0, q0, v0, w0, a0, al0)
     g0, _ = g_of(x0, q0, v0, w0, t0)
     if hht.adjoint is None:
-        # unchanged default: forward mode differentiates through the Newton iterations (use an adjoint for exact,
-        # implicit step derivatives; switching the default to ``step`` is one word, once its tests ran on main)
+        # default: adaptive cut-backs (a while_loop, forward mode only, through the Newton iterations); the fixed-step
+        # march cannot cut back, so implicit step derivatives stay opt-in
         outs = _march(newton, _bookkeeping, start, g0, dt, n_save, save_every, hht.max_cutbacks,
                       physics.progress_meter)
     else:

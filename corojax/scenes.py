@@ -6,6 +6,9 @@ Each function returns a Scene; its docstring gives the closed form or the publis
 
 from __future__ import annotations
 
+import math
+
+import jax.numpy as jnp
 import numpy as np
 
 from .scene import Scene
@@ -172,9 +175,12 @@ def cantilever_free_vibration(
     return sc
 
 
-def flexible_pendulum(n: int = 10, *, length=1.0, radius=0.02, E=5.0e6, density=1100.0, gravity=9.81) -> Scene:
+def flexible_pendulum(
+    n: int = 10, *, length=1.0, radius=0.02, E=5.0e6, density=1100.0, gravity=9.81, angle=0.0
+) -> Scene:
     """A soft rod (circular section) hinged at the origin about the world y axis, released from rest along +x
-    and swinging under gravity (``-z``).
+    turned ``angle`` (rad) below the horizontal, and swinging under gravity (``-z``). Every float may be traced
+    (a Scene built from ``jax.grad``/``vmap`` parameters).
 
     Defaults (a rubber-like rod, 1 m, radius 2 cm, ``E = 5 MPa``, ``rho = 1100``): pendulum frequency of the rigid
     rod ``sqrt(3 g / 2 L) = 3.84`` rad/s, first flexible (hinged-free) frequency ~10 rad/s, axial ~100 rad/s: the
@@ -183,7 +189,11 @@ def flexible_pendulum(n: int = 10, *, length=1.0, radius=0.02, E=5.0e6, density=
     """
     sec = BeamSection.circle(E=E, nu=0.5, radius=radius, density=density)
     sc = Scene()
-    ids = sc.add_beam_line([0.0, 0.0, 0.0], [length, 0.0, 0.0], n=n, section=sec, up=(0.0, 0.0, 1.0))
+    if isinstance(angle, (int, float)):
+        tip = [length * math.cos(angle), 0.0, -length * math.sin(angle) if angle else 0.0]
+    else:  # an array, e.g. traced
+        tip = jnp.stack([length * jnp.cos(angle), jnp.zeros_like(angle), -length * jnp.sin(angle)])
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], tip, n=n, section=sec, up=(0.0, 0.0, 1.0))
     sc.fix(ids[0], "x y z rx rz")
     sc.add_gravity((0.0, 0.0, -gravity))
     return sc

@@ -26,12 +26,7 @@ TOL = dict(tol=1e-14, increment_tol=1e-12)
 def pendulum(E, angle, omega) -> cj.Model:
     """A flexible pendulum of 2 elements (1 m, radius 2 cm) hinged about y, released at ``angle`` spinning at
     ``omega`` about y; every float is a traced parameter."""
-    sec = cj.BeamSection.circle(E=E, nu=0.5, radius=0.02, density=1100.0)
-    sc = cj.Scene()
-    tip = jnp.stack([jnp.cos(angle), jnp.zeros_like(angle), -jnp.sin(angle)])
-    ids = sc.add_beam_line([0.0, 0.0, 0.0], tip, n=2, section=sec, up=(0.0, 0.0, 1.0))
-    sc.fix(ids[0], "x y z rx rz")
-    sc.add_gravity((0.0, 0.0, -9.81))
+    sc = cj.scenes.flexible_pendulum(n=2, E=E, angle=angle)
     sc.set_rigid_velocity(angular_velocity=jnp.stack([jnp.zeros_like(omega), omega, jnp.zeros_like(omega)]))
     return sc.build()
 
