@@ -140,6 +140,12 @@ class AbstractMass(eqx.Module):
     def element_mass(self, ref, section) -> Float[Array, "12 12"]:
         raise NotImplementedError
 
+    def element_inertia(self, x, q, v, w, a, alpha, ref, section) -> Float[Array, "12"]:
+        """Inertia forces of one element's kinetic energy (12,), by Lagrange's equations (generic form: first
+        derivatives of ``element_blocks`` by automatic differentiation)."""
+        blocks_of = lambda xx, qq: self.element_blocks(xx, qq, ref)  # noqa: E731
+        return _element_inertia(blocks_of, self.element_mass(ref, section), x, q, v, w, a, alpha).reshape(-1)
+
     def nodal_weight(self, model: Model) -> Float[Array, "nodes 3"]:
         """The constant part of the weight, ``(n, 3)`` world forces: ``m g`` on the nodal masses of
         :meth:`node_inertia` and the solids' body-force loads."""
@@ -204,6 +210,10 @@ class ConsistentMass(AbstractMass):
 
     def element_mass(self, ref, section):
         return beam_element.consistent_mass(ref, section)
+
+    def element_inertia(self, x, q, v, w, a, alpha, ref, section):
+        # closed form: the same forces as the generic form at a fraction of its compile cost
+        return beam_element.consistent_inertia_force(x, q, v, w, a, alpha, ref, section)
 
 
 class RayleighDamping(eqx.Module):
@@ -365,8 +375,7 @@ class _Physics(eqx.Module):
 
     def element_inertia_one(self, x, q, v, w, a, al, ref, sec):
         """Inertia forces of one element (12,)."""
-        blocks_of = lambda xx, qq: self.mass.element_blocks(xx, qq, ref)  # noqa: E731
-        return _element_inertia(blocks_of, self.mass.element_mass(ref, sec), x, q, v, w, a, al).reshape(-1)
+        return self.mass.element_inertia(x, q, v, w, a, al, ref, sec)
 
     def element_momentum_one(self, x, q, v, w, ref, sec):
         """``dT/d(v, w)`` of one element (12,)."""

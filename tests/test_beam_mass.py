@@ -84,3 +84,28 @@ def test_consistent_weight_is_mass_times_rigid_translation():
     h = 1e-6
     fd = np.array([-(V(h * e) - V(-h * e)) / (2 * h) for e in jnp.eye(12)])
     np.testing.assert_allclose(f, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())
+
+
+def test_closed_form_weight_equals_gradient_of_the_potential():
+    """The closed-form consistent weight equals ``-jax.grad`` of the gravity potential at strained, rotated states
+    (up to 30 % strain), to round-off."""
+    import jax
+
+    rng = np.random.default_rng(4)
+    g = jnp.asarray([0.4, -1.0, -9.81])
+    worst = 0.0
+    for strain in (0.0, 1e-2, 0.3):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        x0 = jnp.asarray(np.stack([rng.normal(size=3), np.zeros(3)]))
+        x0 = x0.at[1].set(x0[0] + 0.7 * jnp.asarray(d))
+        q0 = jnp.asarray(rng.normal(size=(2, 4)))
+        q0 = q0 / jnp.linalg.norm(q0, axis=1, keepdims=True)
+        ref = beam.beam_reference(x0[0], x0[1], q0[0], q0[1], jnp.asarray(np.cross(d, rng.normal(size=3))))
+        x, q = beam.apply_increment(x0, q0, jnp.asarray(rng.normal(size=12) * strain))
+        f = beam.gravity_force(x, q, ref, SECTION, g)
+        ad = -jax.grad(lambda du: beam.gravity_potential(*beam.apply_increment(x, q, du), ref, SECTION, g))(jnp.zeros(12))
+        moments = np.abs(np.asarray(ad)[[3, 4, 5, 9, 10, 11]]).max()
+        assert moments > 0.0
+        worst = max(worst, float(jnp.max(jnp.abs(f - ad))) / moments)
+    assert worst < 1e-12, worst

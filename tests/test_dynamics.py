@@ -47,6 +47,7 @@ def random_dynamic_state(rng, strain=1e-2):
 @jax.jit
 def _inertia_pair(x, q, v, w, a, al, ref):
     fast = dyn._element_inertia(lambda xx, qq: beam.velocity_blocks(xx, qq, ref), beam.consistent_mass(ref, SECTION), x, q, v, w, a, al)
+    closed = beam.consistent_inertia_force(x, q, v, w, a, al, ref, SECTION)
     kin = lambda xx, qq, vv, ww: beam.kinetic_energy(xx, qq, vv, ww, ref, SECTION)  # noqa: E731
     slow = dyn.inertia_force(kin, x, q, v, w, a, al)
 
@@ -56,22 +57,45 @@ def _inertia_pair(x, q, v, w, a, al, ref):
         return kin(xx, qq, v + s * a, w + s * al)
 
     dT_dt = jax.jvp(T_along, (jnp.zeros(()),), (jnp.ones(()),))[1]
-    return fast, slow, dT_dt
+    return fast, closed, slow, dT_dt
 
 
 def test_element_inertia_matches_lagrange_and_power_balance():
+    """The generic structured form (AD of the blocks) and the closed form used by ConsistentMass both equal
+    Lagrange's equations by AD of the kinetic energy, at strained states of 1 % and 30 %."""
     rng = np.random.default_rng(0)
-    worst, worst_power = 0.0, 0.0
-    for _ in range(6):
-        x, q, v, w, a, al, ref = random_dynamic_state(rng)
-        fast, slow, dT_dt = _inertia_pair(x, q, v, w, a, al, ref)
+    worst, worst_closed, worst_power = 0.0, 0.0, 0.0
+    for strain in (1e-2, 1e-2, 1e-2, 0.3, 0.3, 0.3):
+        x, q, v, w, a, al, ref = random_dynamic_state(rng, strain)
+        fast, closed, slow, dT_dt = _inertia_pair(x, q, v, w, a, al, ref)
         scale = float(jnp.max(jnp.abs(slow)))
         worst = max(worst, float(jnp.max(jnp.abs(fast - slow))) / scale)
-        power = float(jnp.sum(fast * jnp.concatenate([v, w], axis=1)))
+        worst_closed = max(worst_closed, float(jnp.max(jnp.abs(closed - slow.reshape(12)))) / scale)
+        power = float(jnp.sum(closed.reshape(2, 6) * jnp.concatenate([v, w], axis=1)))
         worst_power = max(worst_power, abs(power - float(dT_dt)) / scale)
-    print(f"\nconsistent inertia: structured vs Lagrange (grad/jvp of T) {worst:.2e}; power balance {worst_power:.2e}")
+    print(f"\nconsistent inertia vs Lagrange (grad/jvp of T): structured {worst:.2e}, closed form {worst_closed:.2e}; "
+          f"power balance {worst_power:.2e}")
     assert worst < 1e-11
+    assert worst_closed < 1e-11
     assert worst_power < 1e-11
+
+
+def test_frame_spin_jacobian_matches_autodiff():
+    """Gamma (delta theta_F = Gamma delta u) equals the spin R_F^T dR_F of the frame by jacfwd, strained states."""
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for strain in (0.0, 1e-2, 0.3):
+        x, q, *_, ref = random_dynamic_state(rng, strain)
+
+        def frame_of(du):
+            return beam.floating_frame(*dyn._apply(x, q, du.reshape(2, 6)), ref)[0]
+
+        R = frame_of(jnp.zeros(12))
+        spin = jnp.einsum("ji,jkl->ikl", R, jax.jacfwd(frame_of)(jnp.zeros(12)))  # skew(delta theta_F) per dof
+        expected = jnp.stack([spin[2, 1], spin[0, 2], spin[1, 0]])
+        np.testing.assert_allclose(np.asarray(spin + jnp.swapaxes(spin, 0, 1)), 0.0, atol=1e-12)
+        worst = max(worst, float(jnp.max(jnp.abs(beam.frame_spin_jacobian(x, q, ref) - expected))))
+    assert worst < 1e-12, worst
 
 
 def test_rigid_motion_kinetic_energy_is_exact():

@@ -60,6 +60,8 @@ __all__ = [
     "consistent_mass",
     "lumped_mass",
     "velocity_blocks",
+    "frame_spin_jacobian",
+    "consistent_inertia_force",
     "kinetic_energy",
     "lumped_node_inertia",
     "gravity_potential",
@@ -707,6 +709,70 @@ def velocity_blocks(x: Positions, q: Quaternions, ref: BeamReference) -> Float[A
     return jnp.stack([frame.T, to_local[0], frame.T, to_local[1]])
 
 
+def frame_spin_jacobian(x: Positions, q: Quaternions, ref: BeamReference) -> Float[Array, "3 12"]:
+    """``Gamma`` (3, 12): the spin of the floating frame, ``delta theta_F = Gamma delta u`` (F axes,
+    ``delta R_F = R_F [delta theta_F]x``), for increments ``delta u = (dx_A, dphi_A, dx_B, dphi_B)``; exact for the
+    frame of :func:`floating_frame` at any state (at an unstrained state it is ``G`` of eq. (5)).
+
+    With the chord ``c = x_B - x_A`` (length ``L``) and ``ybar = sum_n R_n y'_n`` (``y'_n`` the element's rest y axis
+    in node n's axes): bending spins ``(-e3, e2) . delta c / L`` about ``e2``, ``e3``; twist
+    ``(delta ybar . e3 - (ybar . e1)(e3 . delta c) / L) / (ybar . e2)`` with ``delta ybar . e3 =
+    sum_n dphi_n . (y'_n x R_n^T e3)``.
+    """
+    f = _frame(x, q, ref)
+    R_F = _matrix(f.rows)
+    e1, e2, e3 = R_F[:, 0], R_F[:, 1], R_F[:, 2]
+    L = f.length
+    R_n = jax.vmap(rot.quat_to_matrix)(q)
+    y_n = jax.vmap(rot.quat_to_matrix)(ref.q_offset)[:, :, 1]  # rest y axis of the element in node axes
+    ybar = jnp.einsum("nij,nj->i", R_n, y_n)
+    ye1, ye2 = ybar @ e1, ybar @ e2
+    twist_x = (ye1 / (L * ye2)) * e3
+    twist_phi = jnp.cross(y_n, jnp.einsum("nji,j->ni", R_n, e3)) / ye2  # (2, 3)
+    zero = jnp.zeros_like(e1)
+    row0 = jnp.concatenate([twist_x, twist_phi[0], -twist_x, twist_phi[1]])
+    row1 = jnp.concatenate([e3 / L, zero, -e3 / L, zero])
+    row2 = jnp.concatenate([-e2 / L, zero, e2 / L, zero])
+    return jnp.stack([row0, row1, row2])
+
+
+def consistent_inertia_force(
+    x: Positions,
+    q: Quaternions,
+    v: Float[Array, "2 3"],
+    w: Float[Array, "2 3"],
+    a: Float[Array, "2 3"],
+    alpha: Float[Array, "2 3"],
+    ref: BeamReference,
+    section: BeamSection,
+) -> Vector12:
+    """Inertia forces of :func:`kinetic_energy` by Lagrange's equations, in closed form (12,): world forces and
+    node-axis moments, element dof order. ``v``, ``a`` world velocities and accelerations, ``w``, ``alpha`` node-axis
+    angular velocities and accelerations of the two nodes.
+
+    With ``u = B r`` (``B`` = :func:`velocity_blocks`, ``r = (v_A, w_A, v_B, w_B)``), ``y = M u``, the frame spin
+    ``omega = Gamma r`` (:func:`frame_spin_jacobian`) and ``dB/dt r = u x omega`` blockwise:
+    ``f_k = B_k^T (z_k + omega x y_k) - [k rotational] w_n x (B_k^T y_k) - (Gamma^T sum_k y_k x u_k)_k`` with
+    ``z = M (B (a, alpha) + u x omega)``. Only first derivatives of the frame (``Gamma``) appear, no automatic
+    differentiation: a fraction of the compile cost of the generic form (``corojax.dynamics._element_inertia``,
+    equal to it to round-off, tested).
+    """
+    B = velocity_blocks(x, q, ref)
+    rates = jnp.stack([v[0], w[0], v[1], w[1]])
+    acc = jnp.stack([a[0], alpha[0], a[1], alpha[1]])
+    M = consistent_mass(ref, section)
+    gamma = frame_spin_jacobian(x, q, ref)
+    u = jnp.einsum("kij,kj->ki", B, rates)
+    omega = gamma @ rates.reshape(12)
+    u_dot = jnp.cross(u, omega[None, :])
+    y = (M @ u.reshape(12)).reshape(4, 3)
+    z = (M @ (jnp.einsum("kij,kj->ki", B, acc) + u_dot).reshape(12)).reshape(4, 3)
+    f = jnp.einsum("kji,kj->ki", B, z + jnp.cross(omega[None, :], y))
+    p = jnp.einsum("kji,kj->ki", B, y)
+    spin = jnp.cross(jnp.stack([w[0], w[0], w[1], w[1]]), p) * jnp.asarray([0.0, 1.0, 0.0, 1.0], u.dtype)[:, None]
+    return (f - spin).reshape(12) - gamma.T @ jnp.sum(jnp.cross(y, u), axis=0)
+
+
 def kinetic_energy(
     x: Positions,
     q: Quaternions,
@@ -769,6 +835,30 @@ def gravity_force(
     x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection, gravity: Float[Array, "3"]
 ) -> Vector12:
     """Consistent weight of the element, ``-d V / d(dx, dphi)`` of :func:`gravity_potential` (12,): world forces
-    and node-axis moments, element dof order."""
-    zero = jnp.zeros((12,), x.dtype)
-    return -jax.grad(lambda du: gravity_potential(*apply_increment(x, q, du), ref, section, gravity))(zero)
+    and node-axis moments, element dof order.
+
+    Closed form (exact; equal to ``-jax.grad`` of the potential to round-off, tested, at a fraction of its compile
+    cost): ``V = -rho A g . (L0 / 2 (x_A + x_B) + c (e2 dz - e3 dy))``, ``c = L0^2 / 12``, ``dz``, ``dy`` the
+    differences of the local rotations. A local rotation moves with the left spin
+    ``ds_n = R_F^T R_n dphi_n - dtheta_F`` as ``dtheta_n = Lambda(theta_n) ds_n``, the frame vectors with
+    ``dtheta_F = Gamma du`` (:func:`frame_spin_jacobian`)."""
+    f = _frame(x, q, ref)
+    _, theta_a, theta_b = _local_deformation(f, ref)
+    R_F = _matrix(f.rows)
+    theta = jnp.stack([jnp.stack(theta_a), jnp.stack(theta_b)])
+    lam = jax.vmap(rot.Lambda)(theta)
+    R_n = jax.vmap(rot.quat_to_matrix)(q)
+    gamma = frame_spin_jacobian(x, q, ref)
+    mA = section.density * section.A
+    c = ref.length**2 / 12.0
+    g = R_F.T @ gravity  # F axes
+    zero = jnp.zeros_like(g[0])
+    sigma = mA * c * jnp.stack([zero, g[2], -g[1]])  # dV / dtheta_A; dV / dtheta_B = -sigma
+    spin = jnp.einsum("nji,nj->ni", lam, jnp.stack([sigma, -sigma]))  # dV / ds_n
+    dz, dy = theta[0, 2] - theta[1, 2], theta[0, 1] - theta[1, 1]
+    # g . d e2 = dtheta_F . (e2 x g), g . d e3 = dtheta_F . (e3 x g) in F axes
+    frame = -mA * c * (dz * jnp.stack([g[2], zero, -g[0]]) - dy * jnp.stack([-g[1], g[0], zero]))
+    dV = gamma.T @ (frame - spin[0] - spin[1])
+    moments = jnp.einsum("nji,jk,nk->ni", R_n, R_F, spin)  # (R_F^T R_n)^T dV / ds_n
+    weight = 0.5 * ref.length * mA * gravity
+    return jnp.concatenate([weight, -moments[0], weight, -moments[1]]) - dV
