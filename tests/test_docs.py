@@ -1,6 +1,7 @@
 """The documentation site builds with ``mkdocs build --strict`` (no warnings: broken links, missing pages,
 docstrings mkdocstrings cannot render), with the API reference and the notebooks as pages."""
 
+import importlib.util
 import os
 import pathlib
 import shutil
@@ -27,8 +28,11 @@ def test_docs_build_strict(tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "WARNING" not in proc.stderr
     api = (site / "api" / "index.html").read_text()
-    for name in ["corojax.solve_static", "corojax.Scene", "corojax.simulate", "corojax.Diffrax", "corojax.batch"]:
-        assert f'id="{name}"' in api, name
+    spec = importlib.util.spec_from_file_location("corojax_docs_hooks", ROOT / "docs" / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    for name in hooks.public_names():  # every name of corojax.__all__ has its own entry
+        assert f'id="corojax.{name}"' in api, name
     notebook = (site / "notebooks" / "quickstart" / "index.html").read_text()
     assert "45-degree bend" in notebook and "solve_static" in notebook
     for nb in (ROOT / "notebooks").glob("*.ipynb"):
