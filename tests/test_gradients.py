@@ -178,3 +178,59 @@ def test_frame_compliance_gradients_with_crf_newton():
     print(f"  model.force[{node}, {axis}]: reverse {float(g_force[node, axis]):.10e}, FD {fd:.10e}, error {err:.1e}")
     assert err < 1e-6
     assert float(jnp.abs(g_force[:4]).max()) == 0.0  # loads on the clamped feet do nothing
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# support positions and arc-length rows
+
+
+def _cantilever(theta, load):
+    """Cantilever (1 m, 4 elements, clamped at ``(0, s, 0)``) for ``theta = (E, s)``, tip load ``load`` along y."""
+    E, s = theta[0], theta[1]
+    sec = cj.BeamSection.rectangle(E=E, nu=0.3, width=0.1, height=0.1)
+    sc = cj.Scene()
+    zero = jnp.zeros_like(s)
+    ids = sc.add_beam_line(jnp.stack([zero, s, zero]), jnp.stack([zero + 1.0, s, zero]), n=4, section=sec,
+                           up=(0.0, 0.0, 1.0))
+    sc.fix(ids[0])
+    sc.add_load(ids[-1], force=(0.0, load, 0.0))
+    return sc
+
+
+def test_support_position_and_arc_length_row_gradients():
+    """Arc-length rows are differentiated at their own, fixed load factor, with respect to E and to the position of
+    the clamped support (which carries the whole beam along): jacfwd and jacrev of the tip of a path row equal
+    central differences of solve_static at that row's load factor, and d tip / d s = e_y."""
+    P = 1500.0  # EI = 83.3 N m^2: the path's second row (lam ~0.25, P L^2 / EI ~4.4) deflects the tip ~0.7 L
+    theta0 = jnp.asarray([1.0e7, 0.2])
+
+    def row_tip(theta):
+        path = cj.arc_length(_cantilever(theta, P).build(), ds=0.5, max_steps=2, tangent=cj.CRFTangent(), **TIGHT)
+        return path.x[-1, -1], path.load_factor[-1]
+
+    @jax.jit
+    def both(theta):
+        (tip, lam), jvp = jax.linearize(row_tip, theta)
+        fwd = jax.vmap(lambda t: jvp(t)[0], out_axes=1)(jnp.eye(2))
+        rev = jax.jacrev(lambda t: row_tip(t)[0])(theta)
+        return tip, lam, fwd, rev
+
+    tip, lam, fwd, rev = both(theta0)
+    lam = float(lam)
+    print(f"\nrow: lam = {lam:.4f}, tip = {np.asarray(tip).tolist()}")
+    assert 0.1 < lam < 1.0 and float(tip[1]) - 0.2 > 0.5  # a large-deflection row
+    np.testing.assert_allclose(np.asarray(fwd), np.asarray(rev), rtol=1e-9, atol=1e-12)
+
+    @jax.jit
+    def static_tip(theta):
+        res = cj.solve_static(_cantilever(theta, lam * P).build(), steps=4, tangent=cj.CRFTangent(), throw=False,
+                              **TIGHT)
+        return res.x[-1]
+
+    np.testing.assert_allclose(np.asarray(static_tip(theta0)), np.asarray(tip), rtol=1e-9, atol=1e-10)
+    steps = np.asarray([1e-4 * 1.0e7, 1e-4])
+    fd = np.stack([(np.asarray(static_tip(theta0 + h * e)) - np.asarray(static_tip(theta0 - h * e))) / (2 * h)
+                   for h, e in zip(steps, np.eye(2))], axis=1)
+    print(f"\narc-length row lam = {lam:.4f}: d tip / d(E, s) = {np.asarray(fwd).tolist()}, FD {fd.tolist()}")
+    np.testing.assert_allclose(np.asarray(fwd), fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+    np.testing.assert_allclose(np.asarray(fwd)[:, 1], [0.0, 1.0, 0.0], atol=1e-9)  # the support carries the beam
