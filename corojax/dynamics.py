@@ -326,17 +326,9 @@ def _scatter_elements(model, fe):
 
 
 def _stiffness_damping_element(x, q, v, w, ref, section, c_K):
-    """``c_K (dd/du)^T K_local (dd/du) u'`` for one element (12,)."""
-    vel = jnp.concatenate([v, w], axis=1)
-
-    def d_of(du):
-        return beam_element.local_deformation(*_apply(x, q, du), ref)
-
-    zero = jnp.zeros_like(vel)
-    d_rate = jax.jvp(d_of, (zero,), (vel,))[1]
-    K = beam_element.local_stiffness(ref, section)
-    _, vjp = jax.vjp(d_of, zero)
-    return c_K * vjp(K @ d_rate)[0].reshape(-1)
+    """``c_K (dd/du)^T K_local (dd/du) u'`` for one element (12,), in closed form
+    (:func:`corojax.elements.beam.stiffness_damping_force`)."""
+    return beam_element.stiffness_damping_force(x, q, v, w, ref, section, c_K)
 
 
 class PrescribedMotion(eqx.Module):

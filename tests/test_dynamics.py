@@ -315,3 +315,23 @@ def test_simulate_rejects_bad_arguments():
         cj.simulate(model, 1.0, 0.1, mass="lumped")
     with pytest.raises(ValueError, match="all six dofs"):
         cj.simulate(model, 1.0, 0.1, motion=cj.PrescribedMotion(nodes=(0,), motion=lambda t: None))
+
+
+def test_stiffness_damping_closed_form_matches_autodiff():
+    """The closed-form local deformation Jacobian equals jacfwd of the local deformations, and the stiffness
+    damping force ``c_K B^T K B r`` equals its AD form (jvp for ``B r``, vjp for ``B^T``), strained states."""
+    rng = np.random.default_rng(6)
+    for strain in (0.0, 1e-2, 0.3):
+        x, q, v, w, _, _, ref = random_dynamic_state(rng, strain)
+
+        def d_of(du):
+            return beam.local_deformation(*dyn._apply(x, q, du.reshape(2, 6)), ref)
+
+        zero = jnp.zeros(12)
+        B = beam.local_deformation_jacobian(x, q, ref)
+        np.testing.assert_allclose(np.asarray(B), np.asarray(jax.jacfwd(d_of)(zero)), rtol=0, atol=1e-13)
+        rates = jnp.concatenate([v, w], axis=1).reshape(12)
+        K = beam.local_stiffness(ref, SECTION)
+        expected = 0.01 * jax.vjp(d_of, zero)[1](K @ jax.jvp(d_of, (zero,), (rates,))[1])[0]
+        f = beam.stiffness_damping_force(x, q, v, w, ref, SECTION, 0.01)
+        np.testing.assert_allclose(np.asarray(f), np.asarray(expected), rtol=0, atol=1e-12 * float(jnp.abs(expected).max()))

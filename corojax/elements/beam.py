@@ -61,6 +61,8 @@ __all__ = [
     "lumped_mass",
     "velocity_blocks",
     "frame_spin_jacobian",
+    "local_deformation_jacobian",
+    "stiffness_damping_force",
     "consistent_inertia_force",
     "kinetic_energy",
     "lumped_node_inertia",
@@ -734,6 +736,46 @@ def frame_spin_jacobian(x: Positions, q: Quaternions, ref: BeamReference) -> Flo
     row1 = jnp.concatenate([e3 / L, zero, -e3 / L, zero])
     row2 = jnp.concatenate([-e2 / L, zero, e2 / L, zero])
     return jnp.stack([row0, row1, row2])
+
+
+def local_deformation_jacobian(x: Positions, q: Quaternions, ref: BeamReference) -> Matrix12:
+    """Exact ``d d / d u`` (12, 12) of :func:`local_deformation` for increments ``u = (dx_A, dphi_A, dx_B, dphi_B)``,
+    in closed form: the elongation moves with ``e1 . (dx_B - dx_A)``; a local rotation with the left spin
+    ``ds_n = R_F^T R_n dphi_n - Gamma u`` as ``dtheta_n = Lambda(theta_n) ds_n`` (``Gamma`` =
+    :func:`frame_spin_jacobian`); the transverse local displacements are identically zero."""
+    f = _frame(x, q, ref)
+    _, theta_a, theta_b = _local_deformation(f, ref)
+    R_F = _matrix(f.rows)
+    lam = jax.vmap(rot.Lambda)(jnp.stack([jnp.stack(theta_a), jnp.stack(theta_b)]))
+    R_n = jax.vmap(rot.quat_to_matrix)(q)
+    gamma = frame_spin_jacobian(x, q, ref)
+    e1 = R_F[:, 0]
+    zero3 = jnp.zeros((3, 3), x.dtype)
+    spin = []
+    for n in range(2):
+        node = R_F.T @ R_n[n]  # F axes from node axes
+        blocks = [zero3, node if n == 0 else zero3, zero3, node if n == 1 else zero3]
+        spin.append(lam[n] @ (jnp.concatenate(blocks, axis=1) - gamma))
+    axial = 0.5 * jnp.concatenate([e1, jnp.zeros(3, x.dtype), -e1, jnp.zeros(3, x.dtype)])  # -(L - L0) / 2
+    zero2 = jnp.zeros((2, 12), x.dtype)
+    return jnp.concatenate([axial[None], zero2, spin[0], -axial[None], zero2, spin[1]], axis=0)
+
+
+def stiffness_damping_force(
+    x: Positions,
+    q: Quaternions,
+    v: Float[Array, "2 3"],
+    w: Float[Array, "2 3"],
+    ref: BeamReference,
+    section: BeamSection,
+    c_K,
+) -> Vector12:
+    """Stiffness-proportional Rayleigh damping of one element, ``c_K B^T K_local B r`` (12,) with
+    ``B`` = :func:`local_deformation_jacobian` and ``r = (v_A, w_A, v_B, w_B)`` (world velocities, node-axis angular
+    velocities): the local deformation rates damped by the local stiffness (no force under rigid motion)."""
+    B = local_deformation_jacobian(x, q, ref)
+    rates = jnp.concatenate([v[0], w[0], v[1], w[1]])
+    return c_K * (B.T @ (local_stiffness(ref, section) @ (B @ rates)))
 
 
 def consistent_inertia_force(
