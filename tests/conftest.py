@@ -41,6 +41,7 @@ _LONG_FIRST = (
 #   test_dynamics_midpoint.py::test_midpoint_order_two, test_dynamics_hht.py::
 #   test_prescribed_hub_spin_up_stretches_the_beam, test_diffrax.py::test_rates_match_initial_acceleration[consistent],
 #   test_dynamics.py::test_time_response_matches_modes (2026-12-14: room for the HHT gradient tests)
+#   test_gradients_dynamics.py::test_stiffness_damping_gradient_matches_central_differences (c_K; ~4 min compile)
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -104,3 +104,27 @@ def test_newton_failure_is_a_status():
         cj.CheckpointAdjoint(levels=-1)
     with pytest.raises((ValueError, TypeCheckError), match="adjoint"):
         cj.HHT(adjoint="checkpoint")
+
+
+@pytest.mark.slow
+def test_stiffness_damping_gradient_matches_central_differences():
+    """Gradient with respect to the stiffness-proportional Rayleigh coefficient c_K (and E): reverse and forward
+    mode vs central differences (slow: two programs of ~2 min compile each on 2 cores)."""
+    adjoint = cj.CheckpointAdjoint(levels=1)
+
+    def misfit(theta):
+        hht = cj.HHT(alpha=-0.1, adjoint=adjoint, **TOL)
+        traj = cj.simulate(pendulum(theta[0], 0.3, 0.4), T_END, DT, integrator=hht, save_every=SAVE_EVERY,
+                           mass=cj.LumpedMass(), damping=cj.RayleighDamping(mass=0.5, stiffness=theta[1]))
+        return jnp.mean(jnp.sum((traj.x[:, -1] - MEASURED) ** 2, axis=-1))
+
+    theta = jnp.asarray([5.0e6, 2e-3])
+    rev = np.asarray(jax.jit(jax.grad(misfit))(theta))
+    fwd = np.asarray(jax.jit(jax.jacfwd(misfit))(theta))
+    value = jax.jit(misfit)
+    h = 1e-4 * np.asarray(theta)
+    fd = np.array([(float(value(theta + h[i] * jnp.eye(2)[i])) - float(value(theta - h[i] * jnp.eye(2)[i]))) / (2 * h[i])
+                   for i in range(2)])
+    assert np.all(np.abs(fd) > 0)
+    np.testing.assert_allclose(rev, fd, rtol=1e-6)
+    np.testing.assert_allclose(fwd, rev, rtol=1e-9)
