@@ -21,12 +21,15 @@ from jaxtyping import Array, Float
 
 from . import rotations as rot
 from .elements import beam as beam_element
+from .elements import tie as tie_element
 from .model import Model
 from .tangents import AbstractTangent
 
 __all__ = [
     "beam_forces",
     "solid_forces",
+    "tie_forces",
+    "tie_energy",
     "internal_force",
     "external_force",
     "node_mass",
@@ -67,19 +70,42 @@ def solid_forces(model: Model, x: Positions) -> tuple[Array, ...]:
     )
 
 
+def _tie_state(model: Model, x: Positions, q: Quaternions):
+    t = model.ties
+    b, s = t.nodes.array[:, 0], t.nodes.array[:, 1]
+    return x[b], q[b], x[s], t.offset, t.stiffness
+
+
+def tie_forces(model: Model, x: Positions, q: Quaternions) -> Float[Array, "k 9"] | None:
+    """Forces of the tie links ``(k, 9)`` on ``(dx_b, dphi_b, dx_s)`` (:mod:`corojax.elements.tie`), or None."""
+    if model.ties is None:
+        return None
+    return jax.vmap(tie_element.internal_force)(*_tie_state(model, x, q))
+
+
+def tie_energy(model: Model, x: Positions, q: Quaternions) -> Float[Array, ""]:
+    """Penalty energy stored in the tie links (zero without ties)."""
+    if model.ties is None:
+        return jnp.zeros((), x.dtype)
+    return jnp.sum(jax.vmap(tie_element.energy)(*_tie_state(model, x, q)))
+
+
 def internal_force(model: Model, x: Positions, q: Quaternions) -> Float[Array, " dofs"]:
     """Assembled internal force on all ``6 n_nodes`` dofs (world forces, node-frame moments)."""
     fe = beam_forces(model, x, q) if model.beams is not None else None
-    return _assemble_forces(model, fe, solid_forces(model, x))
+    return _assemble_forces(model, fe, solid_forces(model, x), tie_forces(model, x, q))
 
 
-def _assemble_forces(model: Model, fe, fs: tuple) -> Float[Array, " dofs"]:
-    """Beam forces ``fe`` ``(e, 12)`` (or None) and solid group forces ``fs`` scattered onto all dofs."""
+def _assemble_forces(model: Model, fe, fs: tuple, ft=None) -> Float[Array, " dofs"]:
+    """Beam forces ``fe`` ``(e, 12)`` (or None), solid group forces ``fs`` and tie forces ``ft`` ``(k, 9)`` (or
+    None) scattered onto all dofs."""
     f = jnp.zeros(model.dofs.n_dofs, model.x0.dtype)
     if fe is not None:
         f = f.at[model.dofs.beam_dofs.array.reshape(-1)].add(fe.reshape(-1))
     for dofs, fg in zip(model.dofs.solid_dofs, fs):
         f = f.at[dofs.array.reshape(-1)].add(fg.reshape(-1))
+    if ft is not None:
+        f = f.at[model.dofs.tie_dofs.array.reshape(-1)].add(ft.reshape(-1))
     return f
 
 
@@ -146,7 +172,7 @@ def residual_and_tangent(
     if model.beams is not None:
         xe, qe = _beam_state(model, x, q)
         fe, Ke = jax.vmap(tangent.beam_force_and_tangent)(xe, qe, model.beams.reference, model.beams.section)
-    r = _assemble_forces(model, fe, solid_forces(model, x)) - external_force(model, q, load_factor)
+    r = _assemble_forces(model, fe, solid_forces(model, x), tie_forces(model, x, q)) - external_force(model, q, load_factor)
     return r[model.dofs.free.array], _tangent_values(model, x, q, load_factor, Ke, tangent)
 
 
@@ -159,6 +185,11 @@ def _tangent_values(model: Model, x, q, load_factor, Ke, tangent: AbstractTangen
     for g, entries, slots in zip(model.solids, d.solid_entries, d.solid_slots):
         Ks = jax.vmap(lambda xe, X0e, mat: tangent.solid(g.element, xe, X0e, mat))(*_solid_state(model, g, x), g.material)
         values = values + jax.ops.segment_sum(Ks.reshape(-1)[entries.array], jnp.asarray(slots.array), num_segments=nnz)
+    if model.ties is not None:  # the exact closed-form tangent whatever the strategy (a 9 x 9 per link)
+        Kt = jax.vmap(tie_element.tangent)(*_tie_state(model, x, q))
+        values = values + jax.ops.segment_sum(
+            Kt.reshape(-1)[d.tie_entries.array], jnp.asarray(d.tie_slots.array), num_segments=nnz
+        )
     m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
     K_load = -load_factor * jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)
     return values.at[d.node_rot_slots.array].add(K_load.reshape(-1)[d.node_rot_entries.array])

@@ -21,6 +21,9 @@ holds identically (the power balance; tested). Two mass strategies:
   (:func:`corojax.elements.beam.kinetic_energy`). More accurate frequencies for the same mesh.
 
 Point masses and rotary inertias from ``Scene.add_mass`` are added as rigid nodal bodies under either strategy.
+Solids (point nodes, translations only) have a constant mass matrix in world axes: consistent
+(``int rho N_a N_b dV``, :meth:`AbstractMass.solid_mass`) under :class:`ConsistentMass`, lumped onto the nodes
+under :class:`LumpedMass`; their stiffness damping acts on the rates of the co-rotated local displacements.
 
 **Damping** (:class:`RayleighDamping`, off by default): ``c_M M v`` plus ``c_K`` times the stiffness acting on the
 rates of the local deformations, ``f = c_K (dd/du)^T K_local (dd/du) du/dt`` (``d`` the element's local
@@ -89,6 +92,7 @@ from . import assembly, progress
 from . import rotations as rot
 from .adjoint import CheckpointAdjoint, implicit_step, march_fixed
 from .elements import beam as beam_element
+from .elements import tie as tie_element
 from .linalg import AbstractLinearSolver, default_solver, to_dense
 from .model import Model
 from .progress import AbstractProgressMeter, NoProgressMeter
@@ -124,11 +128,14 @@ Quaternions = Float[Array, "nodes 4"]
 
 
 class AbstractMass(eqx.Module):
-    """How the beams' inertia is modelled: rigid nodal bodies (``node_inertia``) and, when ``has_element_term``,
-    a per-element kinetic energy ``0.5 u^T M u`` with ``u = B(x, q) (v_A, w_A, v_B, w_B)``, ``B`` block diagonal
-    (``element_blocks``, (4, 3, 3)) and ``M`` constant (``element_mass``, (12, 12))."""
+    """How inertia is modelled: rigid nodal bodies (``node_inertia``) and, when ``has_element_term``, a per-beam
+    kinetic energy ``0.5 u^T M u`` with ``u = B(x, q) (v_A, w_A, v_B, w_B)``, ``B`` block diagonal
+    (``element_blocks``, (4, 3, 3)) and ``M`` constant (``element_mass``, (12, 12)). Solids have a constant mass
+    matrix in world axes (translations only, so rotation-invariant): ``solid_mass`` per element (3n, 3n), or, when
+    ``solids_lumped``, diagonal nodal masses included in ``node_inertia``."""
 
     has_element_term: eqx.AbstractClassVar[bool]
+    solids_lumped: ClassVar[bool] = False
 
     @abc.abstractmethod
     def node_inertia(self, model: Model) -> tuple[Float[Array, " nodes"], Float[Array, "nodes 3 3"]]:
@@ -136,6 +143,10 @@ class AbstractMass(eqx.Module):
 
     def element_blocks(self, x, q, ref) -> Float[Array, "4 3 3"]:
         raise NotImplementedError
+
+    def solid_mass(self, element, X0, material) -> Float[Array, "m m"]:
+        """Mass matrix of one solid element (3n, 3n) (world axes; default: consistent, ``int rho N_a N_b dV``)."""
+        return element.consistent_mass(X0, material)
 
     def element_mass(self, ref, section) -> Float[Array, "12 12"]:
         raise NotImplementedError
@@ -148,9 +159,11 @@ class AbstractMass(eqx.Module):
 
     def nodal_weight(self, model: Model) -> Float[Array, "nodes 3"]:
         """The constant part of the weight, ``(n, 3)`` world forces: ``m g`` on the nodal masses of
-        :meth:`node_inertia` and the solids' body-force loads."""
+        :meth:`node_inertia` and, for solids with an element mass, its ``M g``, the consistent body-force loads
+        ``int rho N_a g dV`` (lumped solids are in the nodal masses)."""
         m, _ = self.node_inertia(model)
-        return m[:, None] * model.gravity[None, :] + assembly.solid_weight(model)
+        f = m[:, None] * model.gravity[None, :]
+        return f if self.solids_lumped else f + assembly.solid_weight(model)
 
     def gravity_force(self, model: Model, x, q) -> Float[Array, "nodes 6"]:
         """The weight from this mass model, ``(n, 6)`` (world forces, node-axis moments): :meth:`nodal_weight`
@@ -183,9 +196,11 @@ def _point_inertia(model: Model):
 
 
 class LumpedMass(AbstractMass):
-    """Half of each element at each end node, as a rigid body constant in node axes (see module docstring)."""
+    """Half of each beam at each end node, as a rigid body constant in node axes (see module docstring); solids
+    lumped onto their nodes (row sums for Tetra4 / Hexa8, HRZ for Tetra10 / Hexa20: all positive)."""
 
     has_element_term: ClassVar[bool] = False
+    solids_lumped: ClassVar[bool] = True
 
     def node_inertia(self, model):
         m, J = _point_inertia(model)
@@ -194,11 +209,16 @@ class LumpedMass(AbstractMass):
             half, J_e = jax.vmap(beam_element.lumped_node_inertia)(model.beams.reference, model.beams.section)
             m = m.at[conn[:, 0]].add(half).at[conn[:, 1]].add(half)
             J = J.at[conn[:, 0]].add(J_e[:, 0]).at[conn[:, 1]].add(J_e[:, 1])
+        for g in model.solids:
+            conn = g.nodes.array
+            ms = jax.vmap(g.element.lumped_mass)(model.x0[conn], g.material)  # (e, 3n), equal per node's 3 dofs
+            m = m.at[conn].add(ms.reshape(g.count, -1, 3)[:, :, 0])
         return m, J
 
 
 class ConsistentMass(AbstractMass):
-    """Consistent Rayleigh-beam mass in the floating frame, inertia forces by Lagrange's equations (default)."""
+    """Consistent Rayleigh-beam mass in the floating frame, inertia forces by Lagrange's equations (default);
+    consistent solid masses ``int rho N_a N_b dV``."""
 
     has_element_term: ClassVar[bool] = True
 
@@ -325,10 +345,15 @@ def _scatter_elements(model, fe):
     return f.at[model.dofs.beam_dofs.array.reshape(-1)].add(fe.reshape(-1)).reshape(model.n_nodes, 6)
 
 
-def _stiffness_damping_element(x, q, v, w, ref, section, c_K):
-    """``c_K (dd/du)^T K_local (dd/du) u'`` for one element (12,), in closed form
-    (:func:`corojax.elements.beam.stiffness_damping_force`)."""
-    return beam_element.stiffness_damping_force(x, q, v, w, ref, section, c_K)
+def _solid_rows(group, arr):
+    """Per-node ``(n_nodes, 3)`` values gathered per element of a solid group, ``(e, 3n)``."""
+    return arr[group.nodes.array].reshape(group.count, -1)
+
+
+def _scatter_solid(model, group, fs):
+    """Element vectors ``(e, 3n)`` of a solid group onto the translations of ``(n_nodes, 6)``."""
+    f = jnp.zeros((model.n_nodes, 6), fs.dtype)
+    return f.at[group.nodes.array, :3].add(fs.reshape(group.count, -1, 3))
 
 
 class PrescribedMotion(eqx.Module):
@@ -365,6 +390,20 @@ class _Physics(eqx.Module):
     def _has_elements(self, model) -> bool:
         return self.mass.has_element_term and model.beams is not None
 
+    def needs_mass_matrix(self, model) -> bool:
+        """Whether the mass matrix couples nodes (beam element terms or consistent solid masses)."""
+        return self._has_elements(model) or (bool(model.solids) and not self.mass.solids_lumped)
+
+    def solid_masses(self, model) -> tuple:
+        """Element masses ``(e, 3n, 3n)`` of each solid group (in ``model.solids`` order), or ``None`` per group
+        when the mass model lumps solids into the nodes."""
+        if self.mass.solids_lumped:
+            return (None,) * len(model.solids)
+        return tuple(
+            jax.vmap(lambda X0, mat, el=g.element: self.mass.solid_mass(el, X0, mat))(model.x0[g.nodes.array], g.material)
+            for g in model.solids
+        )
+
     def element_inertia_one(self, x, q, v, w, a, al, ref, sec):
         """Inertia forces of one element (12,)."""
         return self.mass.element_inertia(x, q, v, w, a, al, ref, sec)
@@ -382,6 +421,9 @@ class _Physics(eqx.Module):
             args = _beam_state(model, x, q, v, w, a, alpha)
             fe = jax.vmap(self.element_inertia_one)(*args, model.beams.reference, model.beams.section)
             f = f + _scatter_elements(model, fe)
+        for g, Me in zip(model.solids, self.solid_masses(model)):
+            if Me is not None:
+                f = f + _scatter_solid(model, g, jnp.einsum("eij,ej->ei", Me, _solid_rows(g, a)))
         return f
 
     def momenta(self, model, x, q, v, w) -> Float[Array, "nodes 6"]:
@@ -392,6 +434,9 @@ class _Physics(eqx.Module):
             args = _beam_state(model, x, q, v, w)
             pe = jax.vmap(self.element_momentum_one)(*args, model.beams.reference, model.beams.section)
             p = p + _scatter_elements(model, pe)
+        for g, Me in zip(model.solids, self.solid_masses(model)):
+            if Me is not None:
+                p = p + _scatter_solid(model, g, jnp.einsum("eij,ej->ei", Me, _solid_rows(g, v)))
         return p
 
     def kinetic_energy(self, model, x, q, v, w) -> Float[Array, ""]:
@@ -405,20 +450,29 @@ class _Physics(eqx.Module):
         f = jnp.zeros((model.n_nodes, 6), x.dtype)
         if _may_be_nonzero(self.damping.mass):
             f = f + self.damping.mass * self.momenta(model, x, q, v, w)
-        if _may_be_nonzero(self.damping.stiffness) and model.beams is not None:
-            xe, qe, ve, we = _beam_state(model, x, q, v, w)
-            fe = jax.vmap(_stiffness_damping_element, in_axes=(0, 0, 0, 0, 0, 0, None))(
-                xe, qe, ve, we, model.beams.reference, model.beams.section, self.damping.stiffness
-            )
-            f = f + _scatter_elements(model, fe)
+        if _may_be_nonzero(self.damping.stiffness):
+            if model.beams is not None:
+                xe, qe, ve, we = _beam_state(model, x, q, v, w)
+                fe = jax.vmap(beam_element.stiffness_damping_force, in_axes=(0, 0, 0, 0, 0, 0, None))(
+                    xe, qe, ve, we, model.beams.reference, model.beams.section, self.damping.stiffness
+                )
+                f = f + _scatter_elements(model, fe)
+            for g in model.solids:
+                conn = g.nodes.array
+                fs = jax.vmap(g.element.stiffness_damping_force)(x[conn], v[conn], model.x0[conn], g.material)
+                f = f + _scatter_solid(model, g, self.damping.stiffness * fs)
         return f
 
 
 def _strain_energy(model, x, q):
-    if model.beams is None:
-        return jnp.zeros((), x.dtype)
-    xe, qe = _beam_state(model, x, q)
-    return jnp.sum(jax.vmap(beam_element.strain_energy)(xe, qe, model.beams.reference, model.beams.section))
+    U = jnp.zeros((), x.dtype)
+    if model.beams is not None:
+        xe, qe = _beam_state(model, x, q)
+        U = U + jnp.sum(jax.vmap(beam_element.strain_energy)(xe, qe, model.beams.reference, model.beams.section))
+    for g in model.solids:
+        conn = g.nodes.array
+        U = U + jnp.sum(jax.vmap(g.element.strain_energy)(x[conn], model.x0[conn], g.material))
+    return U + assembly.tie_energy(model, x, q)
 
 
 def kinetic_energy(model: Model, x, q, v, w, mass: AbstractMass | None = None) -> Float[Array, ""]:
@@ -557,7 +611,7 @@ def _external(model, physics, x, q, s):
 
 
 def _internal(model, x, q):
-    if model.beams is None:
+    if model.beams is None and not model.solids and model.ties is None:
         return jnp.zeros((model.n_nodes, 6), x.dtype)
     return assembly.internal_force(model, x, q).reshape(model.n_nodes, 6)
 
@@ -735,7 +789,9 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
                     if physics.damping is not None and _may_be_nonzero(physics.damping.mass):
                         f = f + (1.0 + alpha) * physics.damping.mass * physics.element_momentum_one(xx, qq, v, w, ref, sec)
                 if physics.damping is not None and _may_be_nonzero(physics.damping.stiffness):
-                    f = f + (1.0 + alpha) * _stiffness_damping_element(xx, qq, v, w, ref, sec, physics.damping.stiffness)
+                    f = f + (1.0 + alpha) * beam_element.stiffness_damping_force(
+                        xx, qq, v, w, ref, sec, physics.damping.stiffness
+                    )
                 return f
 
             zero12 = jnp.zeros((12,), dtype)
@@ -743,6 +799,39 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
                 se, xe, qe, me, ove, model.beams.reference, model.beams.section
             )
             values = values + assembly.beam_block_values(model, Ke)
+        return values + solid_dynamic_values(start, x, q, h, ov)
+
+    c_M_solid = physics.damping is not None and _may_be_nonzero(physics.damping.mass)
+    c_K_solid = physics.damping is not None and _may_be_nonzero(physics.damping.stiffness)
+
+    def solid_dynamic_values(start, x, q, h, ov):
+        """The solids' element parts (consistent mass, its damping, stiffness damping) on the pattern: jacfwd of
+        their forces through the Newmark relations (lumped solid masses are in the nodal part)."""
+        values = jnp.zeros((nnz,), dtype)
+        for g, Me, entries, slots in zip(model.solids, physics.solid_masses(model), d.solid_entries, d.solid_slots):
+            if Me is None and not c_K_solid:
+                continue
+            conn = g.nodes.array
+            n = conn.shape[1]
+
+            def solid_part(du, s, xi, qi, mk, ovk, X0, mat, Mk, el=g.element, n=n):
+                xx = xi + du.reshape(n, 3)
+                v, _, a, _ = _newmark(s, xx, qi, h, beta, gamma, mk, ovk)
+                f = jnp.zeros((3 * n,), dtype)
+                if Mk is not None:
+                    f = f + Mk @ a.reshape(-1)
+                    if c_M_solid:
+                        f = f + (1.0 + alpha) * physics.damping.mass * (Mk @ v.reshape(-1))
+                if c_K_solid:
+                    f = f + (1.0 + alpha) * physics.damping.stiffness * el.stiffness_damping_force(xx, v, X0, mat)
+                return f
+
+            args = (jax.tree.map(lambda arr: arr[conn], start), x[conn], q[conn], mask[conn],
+                    None if ov is None else jax.tree.map(lambda arr: arr[conn], ov), model.x0[conn], g.material, Me)
+            zero = jnp.zeros((3 * n,), dtype)
+            Ks = jax.vmap(lambda *a: jax.jacfwd(solid_part)(zero, *a))(*args)
+            values = values + jax.ops.segment_sum(Ks.reshape(-1)[entries.array], jnp.asarray(slots.array),
+                                                  num_segments=nnz)
         return values
 
     def effective_tangent(start, g_start, x, q, h, t1, tangent):
@@ -808,7 +897,10 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         return jnp.sum(_applied(model, state.q, s_factor) * du6)
 
     def _bookkeeping(book, s0, s1, h, t0, t1):
-        """Accumulate the work of the applied loads and of damping over a step (trapezoidal rule)."""
+        """Accumulate the work of the applied loads and of damping over a step: the mean of the forces at both ends
+        over the step's increment (the scheme's own balance for alpha = 0; a trapezoidal rule on the powers
+        instead misses the work of the under-resolved high modes: it overstated the damping work by 6 % on a
+        Hexa8 cantilever at dt = 4 ms)."""
         dx = s1.x - s0.x
         theta = _relative_rotation(s0.q, s1.q)
         du = jnp.concatenate([dx, theta], axis=1)
@@ -817,9 +909,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         if physics.damping is not None:
             f0 = physics.damping_force(model, s0.x, s0.q, s0.v, s0.w)
             f1 = physics.damping_force(model, s1.x, s1.q, s1.v, s1.w)
-            p0 = jnp.sum(f0 * jnp.concatenate([s0.v, s0.w], axis=1))
-            p1 = jnp.sum(f1 * jnp.concatenate([s1.v, s1.w], axis=1))
-            w_damp = 0.5 * h * (p0 + p1)
+            w_damp = 0.5 * jnp.sum((f0 + f1) * du)
         return (book[0] + w_ext, book[1] + w_damp)
 
     t0 = jnp.zeros((), dtype)
@@ -1062,6 +1152,36 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
             force = lambda xm, qm: -beam_element.internal_force(xm, qm, r, sc).reshape(2, 6)  # noqa: E731
         return _midpoint_rows(kinetic, force, x0, q0, x1, q1, h)
 
+    solid_M = physics.solid_masses(model)
+
+    def solid_rows(x0, x1, Mk, X0, mat, el, h):
+        """One solid element: its rows ``(3n,)`` for steps n and n+1 and its impulse (constant mass, so
+        ``-/+ M v_m``, plus ``h / 2`` times the forces at the midpoint; lumped masses are in the node rows)."""
+        mv = jnp.zeros((x0.size,), dtype) if Mk is None else Mk @ ((x1 - x0).reshape(-1) / h)
+        impulse = -h * el.internal_force(0.5 * (x0 + x1), X0, mat)
+        return -mv + 0.5 * impulse, mv + 0.5 * impulse, impulse
+
+    def solid_args(g, Mk, start, x):
+        conn = g.nodes.array
+        return start.x[conn], x[conn], Mk, model.x0[conn], g.material
+
+    ties = model.ties
+    tie_dofs9 = np.r_[0:6, 6:9]  # the 9 used of the link's (2 nodes, 6) increments
+
+    def tie_rows(x0, q0, x1, q1, d, k, h):
+        """One tie link (massless): rows ``(2, 6)`` of its two nodes for steps n and n+1 and the impulse, the
+        link's force at the midpoint."""
+
+        def force(xm, qm):
+            f = -tie_element.internal_force(xm[0], qm[0], xm[1], d, k)
+            return jnp.stack([f[:6], jnp.concatenate([f[6:], jnp.zeros((3,), dtype)])])
+
+        return _midpoint_rows(lambda *_: jnp.zeros((), dtype), force, x0, q0, x1, q1, h)
+
+    def tie_args(start, x, q):
+        tn = ties.nodes.array
+        return start.x[tn], start.q[tn], x[tn], q[tn], ties.offset, ties.stiffness
+
     def node_args(start, x, q, t_m):
         s = load(t_m)
         return (start.x, start.q, x, q, m_node, J_node, s * model.force + weight, model.moment, s)
@@ -1077,6 +1197,15 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
             )
             r0, r1 = r0 + _scatter_elements(model, e0), r1 + _scatter_elements(model, e1)
             scale = jnp.maximum(scale, jnp.linalg.norm(ef))
+        for g, Mk in zip(model.solids, solid_M):
+            s0, s1, sf = jax.vmap(lambda *a, el=g.element: solid_rows(*a, el, h))(*solid_args(g, Mk, start, x))
+            r0, r1 = r0 + _scatter_solid(model, g, s0), r1 + _scatter_solid(model, g, s1)
+            scale = jnp.maximum(scale, jnp.linalg.norm(sf))
+        if ties is not None:
+            t0, t1, tf = jax.vmap(lambda *a: tie_rows(*a, h))(*tie_args(start, x, q))
+            tn = ties.nodes.array
+            r0, r1 = r0.at[tn].add(t0), r1.at[tn].add(t1)
+            scale = jnp.maximum(scale, jnp.linalg.norm(tf))
         return r0, r1, scale
 
     def tangent(start, x, q, h, t_m):
@@ -1101,6 +1230,27 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
             Ke = jax.vmap(elem_jac)(start.x[conn], start.q[conn], x[conn], q[conn], ref, sec)
             values = values + jax.ops.segment_sum(
                 Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
+            )
+        for g, Mk, entries, slots in zip(model.solids, solid_M, d.solid_entries, d.solid_slots):
+
+            def solid_jac(x0, x1, *rest, el=g.element):
+                return jax.jacfwd(lambda y: solid_rows(x0, y, *rest, el, h)[0].reshape(-1))(x1).reshape(x1.size, -1)
+
+            Ks = jax.vmap(solid_jac)(*solid_args(g, Mk, start, x))
+            values = values + jax.ops.segment_sum(
+                Ks.reshape(-1)[entries.array], jnp.asarray(slots.array), num_segments=nnz
+            )
+        if ties is not None:
+
+            def tie_jac(x0, q0, x1, q1, dd, kk):
+                def f(du):
+                    return tie_rows(x0, q0, *_apply(x1, q1, du.reshape(2, 6)), dd, kk, h)[0].reshape(-1)[tie_dofs9]
+
+                return jax.jacfwd(f)(jnp.zeros((12,), dtype))[:, tie_dofs9]
+
+            Kt = jax.vmap(tie_jac)(*tie_args(start, x, q))
+            values = values + jax.ops.segment_sum(
+                Kt.reshape(-1)[d.tie_entries.array], jnp.asarray(d.tie_slots.array), num_segments=nnz
             )
         return values
 
@@ -1241,9 +1391,6 @@ def simulate(
     """
     if not isinstance(model, Model):
         raise ValueError(f"simulate expects a Model from Scene.build(), got {type(model).__name__}")
-    if model.solids:
-        raise ValueError(f"simulate: solid elements ({', '.join(g.name for g in model.solids)}) have no inertia model in"
-                         " dynamics yet (statics only)")
     t_end, dt = float(t_end), float(dt)
     if not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end must be positive and finite, got {t_end}")
@@ -1342,6 +1489,11 @@ def mass_matrix_values(model: Model, mass: AbstractMass, x=None, q=None) -> Floa
             xe, qe, ref, sec
         )
         values = values + assembly.beam_block_values(model, Ke)
+    for Me, entries, slots in zip(_Physics(mass, None).solid_masses(model), d.solid_entries, d.solid_slots):
+        if Me is not None:
+            values = values + jax.ops.segment_sum(
+                Me.reshape(-1)[entries.array], jnp.asarray(slots.array), num_segments=nnz
+            )
     return values
 
 
@@ -1368,9 +1520,6 @@ def modes(model: Model, k: int = 6, *, mass: AbstractMass | None = None, tangent
     thousand dofs). Differentiable with respect to the model's float leaves (distinct eigenvalues)."""
     if not isinstance(model, Model):
         raise ValueError(f"modes expects a Model from Scene.build(), got {type(model).__name__}")
-    if model.solids:
-        raise ValueError(f"modes: solid elements ({', '.join(g.name for g in model.solids)}) have no inertia model in"
-                         " dynamics yet (statics only)")
     n_free = model.dofs.n_free
     if not isinstance(k, int) or not 1 <= k <= n_free:
         raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")

@@ -203,7 +203,7 @@ def _diffrax_run(
     dtype = model.dtype
     dt = jnp.asarray(dt, dtype)
     mask = _free_mask(model)
-    block = None if physics._has_elements(model) else _block_mass_inverse(model, physics, mask)
+    block = None if physics.needs_mass_matrix(model) else _block_mass_inverse(model, physics, mask)
     rates = ode_rates(model, physics, load, linear_solver, block_inverse=block)
 
     def vector_field(t, y: _State, args) -> _State:

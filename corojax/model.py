@@ -18,7 +18,7 @@ from .elements.solid import AbstractSolid
 from .linalg import SparsityPattern
 from .sections import BeamSection, Material
 
-__all__ = ["StaticArray", "BeamGroup", "SolidGroup", "DofMap", "Model", "DOF_NAMES"]
+__all__ = ["StaticArray", "BeamGroup", "SolidGroup", "TieGroup", "DofMap", "Model", "DOF_NAMES"]
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 
@@ -91,6 +91,25 @@ class SolidGroup(eqx.Module):
         return type(self.element).__name__
 
 
+class TieGroup(eqx.Module):
+    """Rigid ties of point nodes to rotational nodes (``Scene.tie``): penalty links of
+    :mod:`corojax.elements.tie`, one per tied point.
+
+    **Fields:**
+    - ``nodes``: static ``(k, 2)`` node ids ``(rotational node, point node)`` of each link.
+    - ``offset``: ``(k, 3)`` reference offset of the point in the rotational node's axes [length].
+    - ``stiffness``: ``(k,)`` penalty stiffness of each link [force / length].
+    """
+
+    nodes: StaticArray = eqx.field(static=True)
+    offset: Float[Array, "k 3"]
+    stiffness: Float[Array, " k"]
+
+    @property
+    def count(self) -> int:
+        return self.nodes.array.shape[0]
+
+
 class DofMap(eqx.Module):
     """Static numbering of the degrees of freedom.
 
@@ -119,6 +138,9 @@ class DofMap(eqx.Module):
     solid_dofs: tuple[StaticArray, ...] = eqx.field(static=True, default=())  # per solid group: (e, 3n) global dofs
     solid_entries: tuple[StaticArray, ...] = eqx.field(static=True, default=())  # flat ids of free-free entries
     solid_slots: tuple[StaticArray, ...] = eqx.field(static=True, default=())  # their slots in the pattern
+    tie_dofs: StaticArray | None = eqx.field(static=True, default=None)  # (k, 9) global dofs of each tie link
+    tie_entries: StaticArray | None = eqx.field(static=True, default=None)  # flat ids (k*81 + a*9 + b), free-free
+    tie_slots: StaticArray | None = eqx.field(static=True, default=None)  # their slots in the pattern
 
     def pattern(self) -> SparsityPattern:
         """The sparsity pattern of the free-dof tangent (index arrays as JAX arrays, concrete even under ``jit``:
@@ -155,6 +177,7 @@ class Model(eqx.Module):
     - ``point_inertia``: ``(n_nodes, 3, 3)`` their rotary inertia tensors in node axes.
     - ``v0``: ``(n_nodes, 3)`` initial velocities (world axes), ``w0``: ``(n_nodes, 3)`` initial angular
       velocities (node axes), from ``Scene.set_velocity`` (zero by default).
+    - ``ties``: :class:`TieGroup` or ``None`` (``Scene.tie``: point nodes tied rigidly to rotational nodes).
     - ``dofs``: :class:`DofMap` (static numbering, eliminated supports, sparsity pattern).
     - ``length_scale``: characteristic length (diagonal of the bounding box), used by tolerances.
     """
@@ -172,6 +195,7 @@ class Model(eqx.Module):
     dofs: DofMap
     length_scale: Float[Array, ""]
     solids: tuple[SolidGroup, ...] = ()
+    ties: TieGroup | None = None
 
     @property
     def n_nodes(self) -> int:

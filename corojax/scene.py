@@ -21,7 +21,7 @@ from .elements.hexa import Hexa8, Hexa20
 from .elements.solid import AbstractSolid
 from .elements.tetra import Tetra4, Tetra10
 from .linalg import SparsityPattern
-from .model import DOF_NAMES, BeamGroup, DofMap, Model, SolidGroup, StaticArray
+from .model import DOF_NAMES, BeamGroup, DofMap, Model, SolidGroup, StaticArray, TieGroup
 from .sections import BeamSection, Material
 
 __all__ = ["Scene"]
@@ -114,6 +114,7 @@ class Scene:
         self._gravity: list = []
         self._masses: list[tuple[int, object, object]] = []  # (node, mass, inertia (3, 3) node axes)
         self._velocities: dict[int, tuple[object, object]] = {}  # node -> (v world, w node axes)
+        self._ties: list[tuple[int, np.ndarray, object]] = []  # (rotational node, point nodes (k,), stiffness)
         self.analysis: dict | None = None  # the [analysis] table of a scene file (Scene.from_toml)
 
     # ------------------------------------------------------------------ nodes
@@ -448,6 +449,68 @@ class Scene:
         Returns its id among the Hexa20 elements."""
         return self.add_solids(Hexa20, nodes, material=material)[0]
 
+    # ------------------------------------------------------------------ ties
+    def tie(self, node: int, points, *, stiffness=None) -> None:
+        """Tie point nodes rigidly to a rotational node, e.g. clamp a beam's end node into a solid's face: each
+        point keeps its reference offset in the node's axes, ``x_s = x_b + R_b d`` (rigid coupling), by a stiff
+        co-rotated spring per point (a penalty: :mod:`corojax.elements.tie`).
+
+        **Arguments:** ``node`` (a rotational node, e.g. a beam node); ``points`` (k,) point-node ids of solid
+        elements (at least one; three not on a line fix the node's rotation); ``stiffness`` per link [force /
+        length]: default ``1e4 max(E V^(1/3))`` over the solid elements at each point, which makes the tie rigid to
+        about 1e-4 (a larger value buys little and costs round-off, most in float32).
+        """
+        node = self._node_id(node, "tie")
+        if self.is_point(node):
+            raise ValueError(f"tie: node {node} is a point node; tie point nodes to a rotational node (add_node)")
+        pts = np.asarray(points)
+        if pts.ndim == 0:
+            pts = pts[None]
+        if pts.ndim != 1 or pts.size == 0 or not np.issubdtype(pts.dtype, np.integer):
+            raise ValueError(f"tie: points must be a non-empty list of point-node ids, got {points!r}")
+        pts = np.array([self._node_id(int(p), "tie") for p in pts], dtype=np.int64)
+        if np.unique(pts).size != pts.size:
+            raise ValueError(f"tie: a point is listed twice in {pts.tolist()}")
+        for p in pts:
+            if not self.is_point(int(p)):
+                raise ValueError(f"tie: node {int(p)} is a rotational node; tie the point nodes of solids (add_point)")
+        tied = {int(p) for _, ps, _ in self._ties for p in ps}
+        twice = sorted(tied.intersection(pts.tolist()))
+        if twice:
+            raise ValueError(f"tie: point {twice[0]} is tied already (a point can follow one node only)")
+        if stiffness is not None:
+            c = _concrete(stiffness)
+            shape = np.shape(c) if c is not None else jnp.shape(stiffness)
+            if shape not in ((), (pts.size,)):
+                raise ValueError(f"tie: stiffness must be a scalar or have shape ({pts.size},), got {shape}")
+            if c is not None and not np.all(np.isfinite(c) & (np.asarray(c) > 0)):
+                raise ValueError(f"tie: stiffness must be finite and > 0, got {c!r}")
+        self._ties.append((node, pts, stiffness))
+
+    def _build_ties(self, X, Q, solids: tuple[SolidGroup, ...], dtype) -> TieGroup | None:
+        if not self._ties:
+            return None
+        from . import rotations as rot
+
+        scale = jnp.zeros((self.n_nodes,), dtype)  # max E V^(1/3) of the solid elements at each node
+        in_solid = np.zeros(self.n_nodes, dtype=bool)
+        for g in solids:
+            conn = g.nodes.array
+            in_solid[conn.ravel()] = True
+            V = jax.vmap(g.element.volume)(X[conn])
+            es = g.material.E * jnp.cbrt(V)
+            scale = scale.at[conn.ravel()].max(jnp.repeat(es, conn.shape[1]))
+        pairs, stiff = [], []
+        for node, pts, k in self._ties:
+            missing = pts[~in_solid[pts]]
+            if missing.size:
+                raise ValueError(f"tie: point {int(missing[0])} belongs to no solid element")
+            pairs.append(np.stack([np.full(pts.size, node), pts], axis=1))
+            stiff.append(1e4 * scale[pts] if k is None else jnp.broadcast_to(jnp.asarray(k, dtype), (pts.size,)))
+        nodes = np.concatenate(pairs)
+        offset = jax.vmap(lambda qb, d: rot.quat_rotate(rot.quat_conj(qb), d))(Q[nodes[:, 0]], X[nodes[:, 1]] - X[nodes[:, 0]])
+        return TieGroup(nodes=StaticArray(nodes), offset=offset, stiffness=jnp.concatenate(stiff).astype(dtype))
+
     # ------------------------------------------------------------------ build
     def build(self, dtype=None) -> Model:
         """Validate and freeze the scene into a :class:`~corojax.model.Model` (float64 unless ``dtype``)."""
@@ -466,7 +529,8 @@ class Scene:
 
         beams = self._build_beams(X, Q, Xc, dtype) if self.n_beams else None
         solids = self._build_solids(Xc, dtype)
-        dofs = self._build_dofs(beams, solids)
+        ties = self._build_ties(X, Q, solids, dtype)
+        dofs = self._build_dofs(beams, solids, ties)
 
         force, moment = self._build_loads(n_nodes, dtype)
         gravity = sum((jnp.asarray(v, dtype) for v in self._gravity), jnp.zeros(3, dtype))
@@ -493,6 +557,7 @@ class Scene:
             dofs=dofs,
             length_scale=length_scale,
             solids=solids,
+            ties=ties,
         )
 
     def _input_dtypes(self):
@@ -607,7 +672,7 @@ class Scene:
             groups.append(SolidGroup(element=element(), nodes=StaticArray(conn), material=material))
         return tuple(groups)
 
-    def _build_dofs(self, beams: BeamGroup | None, solids: tuple[SolidGroup, ...] = ()) -> DofMap:
+    def _build_dofs(self, beams: BeamGroup | None, solids: tuple[SolidGroup, ...] = (), ties: TieGroup | None = None) -> DofMap:
         n_nodes = self.n_nodes
         fixed = np.zeros((n_nodes, 6), dtype=bool)
         for node, ks in self._fixed.items():
@@ -619,6 +684,8 @@ class Scene:
             connected[beams.nodes.array.ravel()] = True
         for g in solids:
             connected[g.nodes.array.ravel()] = True
+        if ties is not None:
+            connected[ties.nodes.array.ravel()] = True
         for node in np.nonzero(~connected & ~fixed.all(axis=1))[0]:
             raise ValueError(f"node {node} is not connected to any element and not fixed: fix it or connect it")
         fixed = fixed.ravel()
@@ -650,6 +717,15 @@ class Scene:
             solid_entries.append((s_e * sd.shape[1] + s_a) * sd.shape[1] + s_b)
             rows.append(sf[s_e, s_a])
             cols.append(sf[s_e, s_b])
+        tie_dofs = tie_entries = None
+        if ties is not None:  # last, so that the other slots keep their places
+            tn = ties.nodes.array
+            tie_dofs = np.concatenate([6 * tn[:, :1] + np.arange(6), 6 * tn[:, 1:] + np.arange(3)], axis=1)  # (k, 9)
+            tf = g2f[tie_dofs]
+            t_e, t_a, t_b = np.nonzero((tf[:, :, None] >= 0) & (tf[:, None, :] >= 0))
+            tie_entries = t_e * 81 + t_a * 9 + t_b
+            rows.append(tf[t_e, t_a])
+            cols.append(tf[t_e, t_b])
         rows, cols = np.concatenate(rows), np.concatenate(cols)
         with jax.ensure_compile_time_eval():  # topology is static, even when build() runs under jit
             pattern, slots = SparsityPattern.from_entries(rows, cols, int(free.size))
@@ -666,13 +742,16 @@ class Scene:
             node_rot_entries=StaticArray(n_idx * 9 + c_idx * 3 + d_idx),
             node_rot_slots=StaticArray(slots[entries.size : entries.size + n_idx.size]),
             node_entries=StaticArray(m_idx * 36 + g_idx * 6 + h_idx),
-            node_slots=StaticArray(slots[entries.size + n_idx.size :]),
+            node_slots=StaticArray(slots[entries.size + n_idx.size : offsets[0]]),
             pattern_rows=StaticArray(pattern_rows),
             pattern_cols=StaticArray(pattern_cols),
             point=StaticArray(point),
             solid_dofs=tuple(StaticArray(d) for d in solid_dofs),
             solid_entries=tuple(StaticArray(e) for e in solid_entries),
             solid_slots=tuple(StaticArray(slots[a:b]) for a, b in zip(offsets[:-1], offsets[1:])),
+            tie_dofs=None if ties is None else StaticArray(tie_dofs),
+            tie_entries=None if ties is None else StaticArray(tie_entries),
+            tie_slots=None if ties is None else StaticArray(slots[offsets[-1]:]),
         )
 
 

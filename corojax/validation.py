@@ -262,7 +262,11 @@ def check_mechanism(model) -> None:
     fixed = np.ones(6 * model.n_nodes, bool)
     fixed[model.dofs.free.array] = False
     groups = [model.beams.nodes.array] if model.beams is not None else []
-    free = unconstrained_motions(x.astype(np.float64), q.astype(np.float64), groups, fixed.reshape(-1, 6))
+    groups += [g.nodes.array for g in model.solids]
+    if model.ties is not None:
+        groups.append(model.ties.nodes.array)
+    rotational = None if model.dofs.point is None else ~model.dofs.point.array
+    free = unconstrained_motions(x.astype(np.float64), q.astype(np.float64), groups, fixed.reshape(-1, 6), rotational)
     if free:
         raise ValueError(
             "the structure is a mechanism for a static solve: "
@@ -292,4 +296,7 @@ def invalid_values(model) -> Bool[Array, ""]:
             bad = bad | ~jnp.all(jnp.isfinite(v) & (v > 0))
         bad = bad | ~jnp.all(jnp.isfinite(sec.density) & (sec.density >= 0))
         bad = bad | ~jnp.all(model.beams.reference.length > 0)
+    if model.ties is not None:
+        bad = bad | ~jnp.all(jnp.isfinite(model.ties.stiffness) & (model.ties.stiffness > 0))
+        bad = bad | ~jnp.all(jnp.isfinite(model.ties.offset))
     return bad

@@ -49,8 +49,6 @@ def test_point_nodes_supports_loads_and_validation():
     assert model.beams is None and [g.name for g in model.solids] == ["Tetra4"]
     assert model.dofs.n_free == 12 - 6  # 3 dofs per point node, rotation slots never free
     assert bool(np.all(model.dofs.point.array[:4])) and not model.dofs.point.array[4]
-    with pytest.raises(ValueError, match="no inertia model"):
-        cj.simulate(model, t_end=1.0, dt=0.1)
 
     def scene(X=X, **material):
         s = cj.Scene()

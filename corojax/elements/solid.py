@@ -383,6 +383,14 @@ class AbstractSolid(eqx.Module):
         K = self._warp(R, K4) + jnp.einsum("ip,apr,rbj->aibj", R, C, A)
         return K.reshape(3 * n, 3 * n)
 
+    def stiffness_damping_force(self, x: Nodes, v: Nodes, X0: Nodes, material: Material) -> NodeVector:
+        """Stiffness-proportional damping per unit coefficient, ``(du/dx)^T K0 (du/dx) v`` (3n,) [force / time]:
+        ``K0`` acting on the rate of the local displacements ``u`` (:meth:`local_displacement`), so rigid motions
+        are not damped and the dissipated power ``c_K u'^T K0 u'`` is never negative. ``v`` (n, 3) global axes."""
+        u_of = lambda xx: self.local_displacement(xx, X0).reshape(-1)  # noqa: E731
+        u_dot = jax.jvp(u_of, (x,), (v,))[1]
+        return jax.vjp(u_of, x)[1](self.stiffness(X0, material) @ u_dot)[0].reshape(-1)
+
     def autodiff_tangent(self, x: Nodes, X0: Nodes, material: Material) -> NodeMatrix:
         """``jax.jacfwd`` of :meth:`internal_force` with respect to ``x`` (3n, 3n)."""
         n = self.n_nodes
