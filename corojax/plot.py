@@ -46,7 +46,7 @@ def _solid_edges() -> dict[str, np.ndarray]:
 
 def _segments(model) -> tuple[np.ndarray, np.ndarray]:
     """What draws ``model``: ``(k, 2)`` node ids of its segments (beam elements and solid edges, each once) and
-    the ids of the nodes on no segment (point masses, elements of unknown types), drawn as dots."""
+    the ids of the nodes on no segment (e.g. of an element type without an edge table here), drawn as dots."""
     edges = _solid_edges()
     pairs = []
     if model.beams is not None:
@@ -111,7 +111,7 @@ def deformed_shape(model, result, path=None, *, title=None, show_path=True):
     states.append((np.asarray(result.x), dict(color="tab:blue", lw=2.0, label=label)))
     for xs, style in states:
         _draw(ax, xs, seg, dots, **style)
-    _equal_axes(ax, np.concatenate([x0, np.asarray(result.x)]))
+    _equal_axes(ax, np.stack([xs for xs, _ in states]))
     ax.legend(loc="upper left")
     if title:
         ax.set_title(title)
@@ -276,7 +276,7 @@ def pareto(records, path=None, *, x="wall_s", y="error", group="knob", label="se
     (the points no other record beats in both) as a step line.
 
     Records whose ``x`` or ``y`` is missing, ``None``, non-finite or not positive (e.g. a failed solve) are
-    skipped and counted in the legend's title.
+    skipped and counted in the legend's title. Points at the same position share one annotation.
 
     **Arguments:**
     - ``records``: a list of dicts, or a JSON file (path) of such a list or of an object with a ``"records"``
@@ -303,15 +303,19 @@ def pareto(records, path=None, *, x="wall_s", y="error", group="knob", label="se
     markers = "osD^vP<>Xh*p"
     groups = list(dict.fromkeys(str(r.get(group)) for _, _, r in pts))
     colors = plt.get_cmap("tab10").colors
+    notes = {}  # one annotation per position: coincident points (e.g. a default setting in every group) share it
     for g, name in enumerate(groups):
         sel = [(xv, yv, r) for xv, yv, r in pts if str(r.get(group)) == name]
         ax.plot([p[0] for p in sel], [p[1] for p in sel], markers[g % len(markers)], ls="none", ms=6,
                 color=colors[g % len(colors)], alpha=0.85, label=name)
         for xv, yv, r in sel:
             v = r.get(label)
-            text = f"{v:g}" if isinstance(v, float) else str(v)
-            ax.annotate(text, (xv, yv), textcoords="offset points", xytext=(4, 3), fontsize=6.5,
-                        color=colors[g % len(colors)])
+            texts, note_colors = notes.setdefault((xv, yv), ([], set()))
+            texts.append(f"{v:g}" if isinstance(v, float) else str(v))
+            note_colors.add(colors[g % len(colors)])
+    for (xv, yv), (texts, note_colors) in notes.items():
+        ax.annotate(" / ".join(dict.fromkeys(texts)), (xv, yv), textcoords="offset points", xytext=(4, 3),
+                    fontsize=6.5, color=note_colors.pop() if len(note_colors) == 1 else "0.2")
     skipped_text = f"{skipped} skipped (no finite positive {x}, {y})" if skipped else None
     if pts:
         xs, ys = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])

@@ -112,7 +112,7 @@ def test_pareto_marks_the_non_dominated_points(tmp_path, wrapped):
     groups = {line.get_label(): len(line.get_xdata()) for line in ax.lines if line is not front}
     assert groups == {"elements": 2, "tangent": 2, "steps": 2}  # the "tol" records are all skipped
     assert ax.get_legend().get_title().get_text().startswith("4 skipped")
-    assert len(ax.texts) == 6  # one label per plotted point
+    assert sorted(t.get_text() for t in ax.texts) == ["1", "4 / 2", "8", "autodiff", "crf"]  # A and A2 share
 
 
 def test_pareto_with_nothing_to_plot_does_not_crash():

@@ -1,0 +1,304 @@
+"""Speed-accuracy table: one knob at a time from a default setting, each error against a reference solution, run
+time apart from compilation.
+
+Problems (``problem`` of each record):
+
+- ``bend_45``: ``cj.scenes.bend_45`` (tip load 600). Default: 8 elements, ``AutodiffTangent``, 4 load steps,
+  ``tol = 1e-8`` (``increment_tol = 1e-6``), float64. Knobs: ``elements`` 4 / 8 / 16 / 32, ``tangent``,
+  ``steps`` 1 / 2 / 4 / 8 / 16, ``tol`` 1e-4 ... 1e-10 (``increment_tol = 100 tol``, the default ratio),
+  ``dtype``. Error: ``|tip - tip_ref| / |tip_ref - tip_0|`` (relative to the tip's travel), reference 64 elements,
+  float64, ``tol = 1e-12``; ``solver_error``: the same against the 8-element solve at ``tol = 1e-10`` (what the
+  solver settings cost, without the mesh's error).
+- ``pendulum``: ``cj.scenes.flexible_pendulum(n=4)`` released horizontal, 0.5 s, 25 saved rows. Knobs: HHT
+  (``alpha = --hht-alpha``, default 0) at ``dt`` 4 / 2 / 1 / 0.5 ms with lumped and with consistent mass,
+  ``cj.Diffrax(diffrax.Tsit5())`` (consistent mass) at ``rtol`` 1e-4 / 1e-6 / 1e-8 (``atol = 1e-3 rtol``). Error:
+  the largest tip distance from the reference over the saved rows, over the length; reference Tsit5 at
+  ``rtol = 1e-10`` with the row's mass model (``error_vs_consistent``: against the consistent-mass reference, which
+  adds the mass models' difference to the lumped rows).
+- ``solid_block``: the 10:1:1 cantilever block of ``benchmarks/solid_convergence.py`` (linear regime), each element
+  type at ``n`` = 1, 2 (``10 n x n x n`` cells). Error: ``|w - w_ref| / w_ref`` of the face-mean tip deflection,
+  reference Hexa20 at ``n = 3``; ``ratio_timoshenko`` as in that benchmark.
+
+Each record: ``problem``, ``knob``, ``setting``, ``error`` (``None`` when the solve failed), ``wall_s`` (median of
+``--repeats`` calls after the first), ``first_call_s`` (trace + compile + run where the program is new: every
+statics setting and solid mesh is its own program; the HHT rows of one mass model share one (``dt`` is traced) and
+the Tsit5 rows reuse the reference's), ``iterations`` (Newton) and/or ``steps`` (time steps), ``status`` (a
+``RESULTS`` name), ``default`` (the default setting, repeated in every knob of its problem).
+
+    python benchmarks/speed_accuracy.py [--quick] [--repeats 5] [--only bend_45 pendulum solid_block]
+        [--out FILE] [--plot FILE.png]
+
+``--quick`` runs a reduced set (two values per knob, lighter references). ``--plot`` draws one panel per problem
+with ``corojax.plot.pareto``. Prints machine-tagged JSON (and writes it to ``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# measure the checkout this script is in, not whichever corojax the environment has installed
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import diffrax  # noqa: E402
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import corojax as cj  # noqa: E402
+import dynamics_accuracy  # noqa: E402
+import solid_convergence  # noqa: E402
+from _common import emit, machine  # noqa: E402
+
+TANGENTS = {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}
+DTYPES = {"float64": jnp.float64, "float32": jnp.float32}
+STATUS_NAMES = ("successful", "newton_failed", "singular_tangent", "nonfinite_residual", "invalid_model",
+                "step_failed", "max_steps_reached", "integration_failed")
+
+
+def status_name(result) -> str:
+    return next(n for n in STATUS_NAMES if bool(result.status == getattr(cj.RESULTS, n)))
+
+
+def timed(call, repeats: int):
+    """``call()`` once (compiling where new), then ``repeats`` times: (first result, first call s, median s)."""
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(call())
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(call())
+        runs.append(time.perf_counter() - t0)
+    return out, first, statistics.median(runs) if runs else first
+
+
+def log(record: dict) -> None:
+    keys = ("problem", "knob", "setting", "error", "wall_s", "first_call_s", "status")
+    print("  ".join(f"{k}={record.get(k)}" for k in keys), file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# statics: the 45-degree bend
+
+
+def bend_solve(n: int, tangent: str, steps: int, tol: float | None, dtype: str, repeats: int):
+    model = cj.scenes.bend_45(n=n).build(dtype=DTYPES[dtype])
+    kw = dict(steps=steps, tangent=TANGENTS[tangent], tol=tol, increment_tol=None if tol is None else 100.0 * tol,
+              throw=False)
+    res, first, run = timed(lambda: cj.solve_static(model, **kw), repeats)
+    return model, res, first, run
+
+
+def bend(args) -> tuple[list[dict], dict]:
+    quick = args.quick
+    default = dict(elements=8, tangent="autodiff", steps=4, tol=1e-8, dtype="float64")
+    knobs = {
+        "elements": [4, 8] if quick else [4, 8, 16, 32],
+        "tangent": ["autodiff", "crf"] if quick else ["autodiff", "crf", "symmetric"],
+        "steps": [2, 4] if quick else [1, 2, 4, 8, 16],
+        "tol": [1e-4, 1e-8] if quick else [1e-4, 1e-6, 1e-8, 1e-10],
+        "dtype": ["float64", "float32"],
+    }
+    n_ref = 32 if quick else 64
+    t0 = time.perf_counter()
+    ref_model, ref, _, _ = bend_solve(n_ref, "autodiff", 8, 1e-12, "float64", 0)
+    ref_s = time.perf_counter() - t0
+    tip_ref = np.asarray(ref.x[-1], dtype=np.float64)
+    travel = float(np.linalg.norm(tip_ref - np.asarray(ref_model.x0[-1])))
+    cache, records = {}, []
+    for knob, values in knobs.items():
+        for value in values:
+            s = {**default, knob: value}
+            if s["dtype"] == "float32" and knob == "dtype":
+                s["tol"] = None  # the dtype's own default (1.2e-4): float32 cannot reach 1e-8
+            key = tuple(s.values())
+            if key not in cache:
+                _, res, first, run = bend_solve(s["elements"], s["tangent"], s["steps"], s["tol"], s["dtype"],
+                                                args.repeats)
+                cache[key] = (res, first, run)
+            res, first, run = cache[key]
+            tip = np.asarray(res.x[-1], dtype=np.float64)
+            ok = bool(res.success)
+            records.append({
+                "problem": "bend_45", "knob": knob, "setting": value,
+                "error": float(np.linalg.norm(tip - tip_ref)) / travel if ok else None,
+                "wall_s": round(run, 5), "first_call_s": round(first, 3),
+                "iterations": int(np.asarray(res.iterations).sum()), "status": status_name(res),
+                "default": s == default, "tip": [float(v) for v in tip], "_setting": s,
+            })
+            log(records[-1])
+    # the solver's own share of the error, at 8 elements: against the 8-element solve at the tightest tol
+    tight = next((r for r in records if r["knob"] == "tol" and r["setting"] == min(knobs["tol"])), None)
+    for r in records:
+        s = r.pop("_setting")
+        r["solver_error"] = (float(np.linalg.norm(np.asarray(r["tip"]) - np.asarray(tight["tip"]))) / travel
+                             if r["error"] is not None and s["elements"] == 8 and tight is not None else None)
+    published = np.asarray(cj.scenes.BEND_45_REFERENCE[600.0])
+    info = {
+        "default": default,
+        "reference": {"elements": n_ref, "steps": 8, "tol": 1e-12, "increment_tol": 1e-10, "dtype": "float64",
+                      "tip": [float(v) for v in tip_ref], "tip_travel": travel, "solve_s": round(ref_s, 3),
+                      "distance_to_published_tip_rel": float(np.linalg.norm(tip_ref - published)) / travel},
+        "error": "|tip - tip_ref| / |tip_ref - tip_0|",
+        "solver_error": f"|tip - tip(8 elements, tol {min(knobs['tol']):g})| / |tip_ref - tip_0| (8-element rows)",
+    }
+    return records, info
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# dynamics: the flexible pendulum
+
+
+def pendulum(args) -> tuple[list[dict], dict]:
+    quick = args.quick
+    t_end, rows, length = 0.5, 25, 1.0
+    out_dt = t_end / rows
+    model = cj.scenes.flexible_pendulum(n=4, length=length).build()
+    hht_dt = [4e-3, 2e-3] if quick else [4e-3, 2e-3, 1e-3, 5e-4]
+    rtols = [1e-4, 1e-6] if quick else [1e-4, 1e-6, 1e-8]
+    ref_rtol = 1e-8 if quick else 1e-10
+    masses = {"lumped": cj.LumpedMass(), "consistent": cj.ConsistentMass()}
+    refs, reference = {}, {}
+    for name, mass in masses.items():  # each mass model against its own converged trajectory
+        traj, first, _ = dynamics_accuracy.timed(
+            model, t_end, out_dt, 1, dynamics_accuracy._diffrax(diffrax.Tsit5(), ref_rtol, 1e-2), 0, mass)
+        refs[name] = np.asarray(traj.x[:, -1])
+        reference[name] = {"solver": "Tsit5", "rtol": ref_rtol, "atol": 1e-2 * ref_rtol,
+                           "steps": int(np.asarray(traj.iterations).sum()), "first_call_s": round(first, 3)}
+
+    def tip_error(tip, ref):  # (rows, 3) tip positions
+        return float(np.max(np.linalg.norm(np.asarray(tip) - ref, axis=-1))) / length
+
+    def record(knob, setting, mass, traj, first, run, steps, iterations):
+        ok = bool(traj.success)
+        return {"problem": "pendulum", "knob": knob, "setting": setting, "mass": mass,
+                "error": tip_error(traj.x[:, -1], refs[mass]) if ok else None,
+                "error_vs_consistent": tip_error(traj.x[:, -1], refs["consistent"]) if ok else None,
+                "wall_s": round(run, 4), "first_call_s": round(first, 3), "steps": steps, "iterations": iterations,
+                "status": status_name(traj), "default": False}
+
+    records = []
+    hht = cj.HHT(alpha=args.hht_alpha)
+    for name, mass in masses.items():
+        for dt in hht_dt:
+            traj, first, run = dynamics_accuracy.timed(model, t_end, dt, int(round(out_dt / dt)), hht,
+                                                       min(args.repeats, 2), mass)
+            records.append(record(f"HHT dt [s], {name}", dt, name, traj, first, run, int(round(t_end / dt)),
+                                  int(np.asarray(traj.iterations).sum())))
+            log(records[-1])
+    for rtol in rtols:
+        integ = dynamics_accuracy._diffrax(diffrax.Tsit5(), rtol, 1e-3)
+        traj, first, run = dynamics_accuracy.timed(model, t_end, out_dt, 1, integ, min(args.repeats, 2),
+                                                   masses["consistent"])
+        records.append(record("Tsit5 rtol, consistent", rtol, "consistent", traj, first, run,
+                              int(np.asarray(traj.iterations).sum()), None))
+        log(records[-1])
+    info = {
+        "scene": "flexible_pendulum(n=4), released horizontal, undamped", "t_end": t_end, "saved_rows": rows,
+        "hht_alpha": args.hht_alpha, "reference": reference,
+        "lumped_vs_consistent_reference": tip_error(refs["lumped"], refs["consistent"]),
+        "error": "max over saved rows |tip - tip_ref| / L, tip_ref: the Tsit5 reference of the row's mass model "
+                 "(error_vs_consistent: against the consistent-mass reference, the mass model's difference included)",
+        "steps": "HHT: t_end / dt (iterations: Newton iterations); Tsit5: accepted steps",
+    }
+    return records, info
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# solids: the 10:1:1 cantilever block
+
+
+def solid_block(args) -> tuple[list[dict], dict]:
+    quick = args.quick
+    cells = {"Hexa8": "hexahedron", "Hexa20": "hexahedron20"} if quick else solid_convergence.CELLS
+    levels = [1] if quick else [1, 2]
+    n_ref = 2 if quick else 3
+    ref = solid_convergence.run_case("hexahedron20", n_ref, 1)
+    records = []
+    for name, cell in cells.items():
+        for n in levels:
+            row = solid_convergence.run_case(cell, n, args.repeats)
+            records.append({
+                "problem": "solid_block", "knob": name, "setting": f"n={n}",
+                "error": abs(row["tip_deflection"] - ref["tip_deflection"]) / ref["tip_deflection"],
+                "wall_s": round(row["run_s"], 5), "first_call_s": round(row["first_call_s"], 3),
+                "iterations": row["iterations"], "status": "successful", "default": False,
+                "elements": row["elements"], "free_dofs": row["free_dofs"],
+                "ratio_timoshenko": row["ratio_timoshenko"],
+            })
+            log(records[-1])
+    info = {
+        "scene": "solid_convergence.py block 10:1:1, tip deflection 1e-5 L (linear regime), one load step",
+        "reference": {"element": "Hexa20", "n": n_ref, "free_dofs": ref["free_dofs"],
+                      "tip_deflection": ref["tip_deflection"], "ratio_timoshenko": ref["ratio_timoshenko"],
+                      "first_call_s": round(ref["first_call_s"], 3)},
+        "error": "|w - w_ref| / w_ref (face-mean tip deflection)",
+    }
+    return records, info
+
+
+PROBLEMS = {"bend_45": bend, "pendulum": pendulum, "solid_block": solid_block}
+PANELS = {  # problem -> (y key, records kept, title, y label) of each panel
+    "bend_45": [
+        ("error", lambda r: True, "45-degree bend: tip error (vs 64 elements)", "tip error / tip travel"),
+        ("solver_error", lambda r: r["knob"] != "elements", "45-degree bend, 8 elements: solver's share",
+         "tip error vs 8 elements at tol 1e-10 / travel"),
+    ],
+    "pendulum": [("error", lambda r: True, "flexible pendulum, 4 elements, 0.5 s",
+                  "max tip error / L (vs Tsit5 rtol 1e-10, same mass)")],
+    "solid_block": [("error", lambda r: True, "solid block 10:1:1 (setting: 10n x n x n cells)",
+                     "tip deflection error (vs Hexa20, n = 3)")],
+}
+
+
+def plot(records: list[dict], path: str, problems) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import corojax.plot  # noqa: F401
+
+    panels = [(name, *panel) for name in problems for panel in PANELS[name]]
+    cols = 2 if len(panels) > 1 else 1
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 5.0 * rows), squeeze=False)
+    for ax, (name, y, keep, title, ylabel) in zip(axes.flat, panels):
+        cj.plot.pareto([r for r in records if r["problem"] == name and keep(r)], y=y, ax=ax, title=title)
+        ax.set_ylabel(ylabel)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a reduced set: two values per knob")
+    parser.add_argument("--repeats", type=int, default=5, help="timed calls after the first (dynamics: at most 2)")
+    parser.add_argument("--only", nargs="+", choices=sorted(PROBLEMS), default=list(PROBLEMS))
+    parser.add_argument("--hht-alpha", type=float, default=0.0)
+    parser.add_argument("--out", default=None, help="write the JSON here too")
+    parser.add_argument("--plot", default=None, help="write the Pareto plots here (needs matplotlib)")
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    records, problems = [], {}
+    for name in args.only:
+        rows, info = PROBLEMS[name](args)
+        records += rows
+        problems[name] = info
+    report = {"benchmark": "speed_accuracy", **machine(diffrax=diffrax.__version__), "quick": args.quick,
+              "repeats": args.repeats, "total_s": round(time.perf_counter() - t0, 1), "problems": problems,
+              "records": records}
+    emit(report, args.out)
+    if args.plot:
+        plot(records, args.plot, args.only)
+
+
+if __name__ == "__main__":
+    main()
