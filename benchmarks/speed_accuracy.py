@@ -243,15 +243,15 @@ def solid_block(args) -> tuple[list[dict], dict]:
 
 
 PROBLEMS = {"bend_45": bend, "pendulum": pendulum, "solid_block": solid_block}
-PANELS = {  # problem -> (y key, records kept, title, y label) of each panel
+PANELS = {  # problem -> (y key, title, y label) of each panel
     "bend_45": [
-        ("error", lambda r: True, "45-degree bend: tip error (vs 64 elements)", "tip error / tip travel"),
-        ("solver_error", lambda r: r["knob"] != "elements", "45-degree bend, 8 elements: solver's share",
-         "tip error vs 8 elements at tol 1e-10 / travel"),
+        ("error", "45-degree bend: tip error vs 64 elements\n(default: 8 elements, autodiff, 4 steps, tol 1e-8, float64)",
+         "tip error / tip travel"),
+        ("solver_error", "45-degree bend: the solver's share (8 elements)", "tip error vs 8 elements at tol 1e-10 / travel"),
     ],
-    "pendulum": [("error", lambda r: True, "flexible pendulum, 4 elements, 0.5 s",
+    "pendulum": [("error", "flexible pendulum, 4 elements, 0.5 s",
                   "max tip error / L (vs Tsit5 rtol 1e-10, same mass)")],
-    "solid_block": [("error", lambda r: True, "solid block 10:1:1 (setting: 10n x n x n cells)",
+    "solid_block": [("error", "solid block 10:1:1 (setting: 10n x n x n cells)",
                      "tip deflection error (vs Hexa20, n = 3)")],
 }
 
@@ -268,8 +268,10 @@ def plot(records: list[dict], path: str, problems) -> None:
     cols = 2 if len(panels) > 1 else 1
     rows = -(-len(panels) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 5.0 * rows), squeeze=False)
-    for ax, (name, y, keep, title, ylabel) in zip(axes.flat, panels):
-        cj.plot.pareto([r for r in records if r["problem"] == name and keep(r)], y=y, ax=ax, title=title)
+    for ax, (name, y, title, ylabel) in zip(axes.flat, panels):
+        # the default setting is in every knob of its problem: one "default" label at its point
+        rows = [dict(r, label="default" if r["default"] else r["setting"]) for r in records if r["problem"] == name]
+        cj.plot.pareto(rows, y=y, label="label", ax=ax, title=title)
         ax.set_ylabel(ylabel)
     for ax in axes.flat[len(panels):]:
         ax.set_visible(False)

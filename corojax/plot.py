@@ -276,7 +276,7 @@ def pareto(records, path=None, *, x="wall_s", y="error", group="knob", label="se
     (the points no other record beats in both) as a step line.
 
     Records whose ``x`` or ``y`` is missing, ``None``, non-finite or not positive (e.g. a failed solve) are
-    skipped and counted in the legend's title. Points at the same position share one annotation.
+    skipped and counted in the legend's title. Points within 7 % of each other share one annotation.
 
     **Arguments:**
     - ``records``: a list of dicts, or a JSON file (path) of such a list or of an object with a ``"records"``
@@ -301,21 +301,32 @@ def pareto(records, path=None, *, x="wall_s", y="error", group="knob", label="se
     else:
         fig = ax.figure
     markers = "osD^vP<>Xh*p"
-    groups = list(dict.fromkeys(str(r.get(group)) for _, _, r in pts))
+    groups = list(dict.fromkeys(str(r.get(group)) for r in rows))  # styles by order in all records, skipped too
     colors = plt.get_cmap("tab10").colors
-    notes = {}  # one annotation per position: coincident points (e.g. a default setting in every group) share it
+    notes = []  # [x, y, texts, colours]: points within 7 % in x and y (e.g. a default setting in every group) share one
     for g, name in enumerate(groups):
         sel = [(xv, yv, r) for xv, yv, r in pts if str(r.get(group)) == name]
+        if not sel:
+            continue
         ax.plot([p[0] for p in sel], [p[1] for p in sel], markers[g % len(markers)], ls="none", ms=6,
                 color=colors[g % len(colors)], alpha=0.85, label=name)
         for xv, yv, r in sel:
             v = r.get(label)
-            texts, note_colors = notes.setdefault((xv, yv), ([], set()))
-            texts.append(f"{v:g}" if isinstance(v, float) else str(v))
-            note_colors.add(colors[g % len(colors)])
-    for (xv, yv), (texts, note_colors) in notes.items():
-        ax.annotate(" / ".join(dict.fromkeys(texts)), (xv, yv), textcoords="offset points", xytext=(4, 3),
-                    fontsize=6.5, color=note_colors.pop() if len(note_colors) == 1 else "0.2")
+            near = [n for n in notes if abs(np.log10(n[0] / xv)) < 0.03 and abs(np.log10(n[1] / yv)) < 0.03]
+            if not near:
+                near = [[xv, yv, [], set()]]
+                notes.append(near[0])
+            note = near[0]
+            note[2].append(f"{v:g}" if isinstance(v, float) else str(v))
+            note[3].add(colors[g % len(colors)])
+    prev = None  # a label close to the previous one (left to right) goes below its point if that one went above
+    for xv, yv, texts, note_colors in sorted(notes, key=lambda n: n[0]):
+        close = prev is not None and abs(np.log10(xv / prev[0])) < 0.2 and abs(np.log10(yv / prev[1])) < 0.05
+        below = close and not prev[2]
+        ax.annotate(" / ".join(dict.fromkeys(texts)), (xv, yv), textcoords="offset points",
+                    xytext=(4, -9 if below else 3), fontsize=6.5,
+                    color=note_colors.pop() if len(note_colors) == 1 else "0.2")
+        prev = (xv, yv, below)
     skipped_text = f"{skipped} skipped (no finite positive {x}, {y})" if skipped else None
     if pts:
         xs, ys = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
@@ -327,6 +338,11 @@ def pareto(records, path=None, *, x="wall_s", y="error", group="knob", label="se
                 ha="center", va="center")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    if pts and xs.max() < 100.0 * xs.min():  # under two decades: plain numbers, minor ticks 2 and 5 labelled too
+        from matplotlib.ticker import FuncFormatter
+
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if f"{v:.0e}"[0] in "25" else ""))
     ax.set_xlabel(_LABELS.get(x, x))
     ax.set_ylabel(_LABELS.get(y, y))
     ax.grid(alpha=0.3, which="both")
