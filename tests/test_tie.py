@@ -62,23 +62,19 @@ def _clamped_beam(n_beam=8, E_block=1e9):
 
 
 def test_beam_clamped_into_a_block_matches_a_clamped_cantilever():
-    """Tip load on a beam tied into a block 100x stiffer: the tip deflection of the same beam clamped by
-    ``Scene.fix``, plus a little for the block's compliance (never less); the tie links stay at their rigid
-    offsets."""
+    """A small tip load on a beam tied into a block 100x stiffer: the clamped cantilever's PL^3/3EI (exact for
+    cubic beam elements; at 1e-8 of the length the geometric nonlinearity is ~1e-8 of it), plus a little for the
+    block's compliance (never less); the tie links stay at their rigid offsets."""
     sc, b, face, sec = _clamped_beam()
     sc.tie(b[0], face)
-    sc.add_load(b[-1], force=(0.0, 0.0, -1.0))
+    P = 1e-2
+    sc.add_load(b[-1], force=(0.0, 0.0, -P))
     model = sc.build()
     assert model.ties.count == len(face) == 9
     res = cj.solve_static(model, steps=1)
-    ref = cj.Scene()
-    rb = ref.add_beam_line([0, 0, 0], [2, 0, 0], n=8, section=sec)
-    ref.fix(rb[0])
-    ref.add_load(rb[-1], force=(0.0, 0.0, -1.0))
-    clamped = float(cj.solve_static(ref.build(), steps=1).x[-1, 2])
+    clamped = -P * 2.0**3 / (3 * float(sec.E * sec.Iy))
     tip = float(res.x[b[-1], 2])
-    print(f"\ntied cantilever tip {tip:.6e}, clamped {clamped:.6e} (PL^3/3EI {-8.0 / (3 * float(sec.E * sec.Iy)):.6e}),"
-          f" ratio {tip / clamped:.6f}")
+    print(f"\ntied cantilever tip {tip:.6e}, clamped PL^3/3EI {clamped:.6e}, ratio {tip / clamped:.6f}")
     assert 1.0 <= tip / clamped < 1.002
     gaps = jax.vmap(tie.gap)(res.x[model.ties.nodes.array[:, 0]], res.q[model.ties.nodes.array[:, 0]],
                              res.x[model.ties.nodes.array[:, 1]], model.ties.offset)
