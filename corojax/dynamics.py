@@ -88,7 +88,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from . import assembly, progress
+from . import assembly, progress, validation
 from . import rotations as rot
 from .adjoint import CheckpointAdjoint, implicit_step, march_fixed
 from .elements import beam as beam_element
@@ -1348,7 +1348,14 @@ def initial_acceleration(model, physics, load, x, q, v, w, t, linear_solver, sol
 
 
 def _simulate(model, integrator, physics, load, dt, n_save, save_every, linear_solver):
-    return integrator._run(model, physics, load, dt, n_save, save_every, linear_solver)
+    traj = integrator._run(model, physics, load, dt, n_save, save_every, linear_solver)
+    # traced values Scene.build() could not check: the status says so and no row claims convergence
+    invalid = validation.invalid_values(model, dynamics=True)
+    return eqx.tree_at(
+        lambda tr: (tr.status, tr.converged),
+        traj,
+        (RESULTS.where(invalid, RESULTS.invalid_model, traj.status), traj.converged & ~invalid),
+    )
 
 
 _simulate_jit = eqx.filter_jit(_simulate)

@@ -38,8 +38,9 @@ class RESULTS(eqx.Enumeration):
     )
     nonfinite_residual = "The residual became non-finite (NaN or inf): check the input values."
     invalid_model = (
-        "The model holds invalid values (non-finite coordinates, loads or section constants, a non-positive "
-        "section constant, a negative density or a non-unit quaternion). They were traced (the scene was built "
+        "The model holds invalid values (non-finite coordinates, loads, velocities or section or material "
+        "constants, a non-positive section constant, E or tie stiffness, nu outside (-1, 0.5), a negative density "
+        "or mass, or a non-unit quaternion). They were traced (the scene was built "
         "under jit/vmap/grad), so Scene.build() could not refuse them: check the values passed to the Scene."
     )
     step_failed = (

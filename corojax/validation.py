@@ -279,16 +279,22 @@ def check_mechanism(model) -> None:
 # traced values
 
 
-def invalid_values(model) -> Bool[Array, ""]:
+def invalid_values(model, dynamics: bool = False) -> Bool[Array, ""]:
     """True when the model holds values that ``Scene.build`` would have refused (for values that were traced):
     non-finite coordinates, quaternions or loads, non-unit quaternions, non-positive section constants or
-    a negative density, a zero beam length. Evaluated inside compiled code."""
+    a negative density, a zero beam length, solid materials out of range, non-positive tie stiffnesses; with
+    ``dynamics``, also non-finite initial velocities and negative or non-finite point masses. Evaluated inside
+    compiled code."""
     leaves = [model.x0, model.q0, model.force, model.moment, model.gravity]
     bad = jnp.zeros((), bool)
     for leaf in leaves:
         bad = bad | ~jnp.all(jnp.isfinite(leaf))
     eps = jnp.finfo(model.q0.dtype).eps
     bad = bad | jnp.any(jnp.abs(jnp.linalg.norm(model.q0, axis=1) - 1.0) > 1e3 * eps)
+    if dynamics:
+        for leaf in (model.v0, model.w0, model.point_inertia):
+            bad = bad | ~jnp.all(jnp.isfinite(leaf))
+        bad = bad | ~jnp.all(jnp.isfinite(model.point_mass) & (model.point_mass >= 0))
     if model.beams is not None:
         sec = model.beams.section
         for name in ("E", "G", "A", "Iy", "Iz", "J"):
@@ -296,6 +302,11 @@ def invalid_values(model) -> Bool[Array, ""]:
             bad = bad | ~jnp.all(jnp.isfinite(v) & (v > 0))
         bad = bad | ~jnp.all(jnp.isfinite(sec.density) & (sec.density >= 0))
         bad = bad | ~jnp.all(model.beams.reference.length > 0)
+    for g in model.solids:
+        m = g.material
+        bad = bad | ~jnp.all(jnp.isfinite(m.E) & (m.E > 0))
+        bad = bad | ~jnp.all(jnp.isfinite(m.nu) & (m.nu > -1.0) & (m.nu < 0.5))
+        bad = bad | ~jnp.all(jnp.isfinite(m.density) & (m.density >= 0))
     if model.ties is not None:
         bad = bad | ~jnp.all(jnp.isfinite(model.ties.stiffness) & (model.ties.stiffness > 0))
         bad = bad | ~jnp.all(jnp.isfinite(model.ties.offset))

@@ -68,10 +68,12 @@ def test_batch_simulate_varies_stiffness():
     def build(E):
         return cj.scenes.flexible_pendulum(n=2, E=E).build()
 
-    Es = jnp.array([5e6, 2e7])
+    Es = jnp.array([5e6, 2e7, -1e7])  # the last one is invalid: traced, so checked inside the compiled program
     traj = cj.batch.simulate(jax.vmap(build)(Es), 0.05, 5e-3, mass=cj.LumpedMass())
-    assert traj.x.shape[:2] == (2, 11)
-    assert cj.batch.failed(traj).size == 0
+    assert traj.x.shape[:2] == (3, 11)
+    assert cj.batch.failed(traj).tolist() == [2]
+    assert np.asarray(traj.status == cj.RESULTS.invalid_model).tolist() == [False, False, True]
+    assert not np.asarray(traj.converged[2]).any()
     single = cj.simulate(build(2e7), 0.05, 5e-3, mass=cj.LumpedMass())
     np.testing.assert_allclose(traj.x[1], single.x, rtol=0, atol=1e-12)
 

@@ -205,6 +205,7 @@ def test_traced_values_are_checked_inside_compiled_code_and_reported_per_item():
     assert np.isfinite(np.asarray(res.x)[[0, 1, 3, 4, 5]]).all()
 
 
+
 def test_traced_mechanism_comes_back_as_a_status_with_a_finite_state():
     """Positions traced: the mechanism check cannot run in Python; the singular tangent is a status, not NaN."""
     res = jax.jit(_traced_solve, static_argnums=3)(1e7, 1.0, -1.0, "x y z")
