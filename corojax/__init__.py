@@ -52,6 +52,16 @@ from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, SymmetricCRF
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name):
+    # ``cj.plot`` without ``import corojax.plot``: the figures module (and matplotlib, an optional extra) is imported
+    # on first use only, so ``import corojax`` stays light and works without matplotlib.
+    if name == "plot":
+        import importlib  # noqa: PLC0415
+
+        return importlib.import_module(".plot", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 __all__ = [
     "CheckpointAdjoint",
     "PrescribedMotion",
@@ -101,6 +111,7 @@ __all__ = [
     "scenes",
     "solve_static",
     "progress",
+    "plot",
     "AbstractProgressMeter",
     "NoProgressMeter",
     "TextProgressMeter",

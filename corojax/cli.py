@@ -26,6 +26,11 @@ def _tangent(name):
     return {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}[name]
 
 
+def _n_elements(model) -> int:
+    """Beams and solid elements of a model."""
+    return (model.beams.count if model.beams is not None else 0) + sum(g.count for g in model.solids)
+
+
 def _static_report(label: str, model, result, steps: int, tangent: str, tip: int, seconds: float, args) -> int:
     """Print (or JSON-dump) a static solve's summary; the exit code."""
     import numpy as np
@@ -35,7 +40,7 @@ def _static_report(label: str, model, result, steps: int, tangent: str, tip: int
     summary = {
         "scene": label,
         "nodes": model.n_nodes,
-        "elements": model.beams.count,
+        "elements": _n_elements(model),
         "free_dofs": model.dofs.n_free,
         "steps": steps,
         "tangent": tangent,
@@ -98,7 +103,7 @@ def _dynamic_report(label: str, model, traj, settings: dict, tip: int, seconds: 
     last = int(np.nonzero(reached)[0][-1])
     summary = {
         "scene": label,
-        "elements": model.beams.count,
+        "elements": _n_elements(model),
         "free_dofs": model.dofs.n_free,
         **settings,
         "success": bool(traj.success),
@@ -221,7 +226,7 @@ def _arc_report(label: str, model, path, tip: int, seconds: float, args) -> int:
     u = np.asarray(path.x)[:n, tip] - np.asarray(model.x0[tip])
     summary = {
         "scene": label,
-        "elements": model.beams.count,
+        "elements": _n_elements(model),
         "free_dofs": model.dofs.n_free,
         "success": bool(path.success),
         "message": path.message,
@@ -268,6 +273,8 @@ def _info(args) -> int:
         "title": scene.analysis.get("title"),
         "nodes": model.n_nodes,
         "beams": model.beams.count if model.beams is not None else 0,
+        **{f"{g.name.lower()}_elements": g.count for g in model.solids},
+        "tie_links": model.ties.nodes.array.shape[0] if model.ties is not None else 0,
         "dofs": model.dofs.n_dofs,
         "free_dofs": model.dofs.n_free,
         "analysis": scene.analysis.get("type"),
@@ -275,8 +282,9 @@ def _info(args) -> int:
     if args.json:
         print(json.dumps(info, indent=2))
     else:
+        width = max(map(len, info))
         for k, v in info.items():
-            print(f"{k:10s} {v}")
+            print(f"{k:{width}s} {v}")
     return 0
 
 

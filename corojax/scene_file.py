@@ -22,6 +22,10 @@ J = 0.14
 [[nodes]]                              # explicit rotational nodes: x, optional q (unit, scalar first) and name
 name = "base"
 x = [0.0, 0.0, 0.0]
+[[nodes]]                              # a block: x = [[...], ...] (q = [[...], ...] optional); point = true makes
+point = true                           # point nodes (3 dofs: the nodes of solids); the block's name is a group
+name = "block"                         # (NAME[k] is its k-th node)
+x = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
 
 [[lines]]                              # n equal beams from start to end; start/end: coordinates or node refs
 name = "left"
@@ -34,6 +38,17 @@ up = [1.0, 0.0, 0.0]
 [[polylines]]                          # one beam per segment; points: coordinates or node refs
 [[arcs]]                               # circular arc: center, start (coordinates or ref), axis, angle in degrees, n
 [[beams]]                              # single beams or blocks: nodes = [i, j] or connectivity = [[i, j], ...]
+
+[materials.steel]                      # solid material: E, nu, density (optional)
+E = 2.1e11
+nu = 0.3
+[[solids]]                             # element = tetra4 | tetra10 | hexa8 | hexa20; nodes = [refs] (one element,
+element = "tetra4"                     #   VTK order) or connectivity = [[refs], ...]; material
+nodes = ["block[0]", "block[1]", "block[2]", "block[3]"]
+material = "steel"
+[[ties]]                               # rigid tie of point nodes to a rotational node; stiffness optional
+node = "base"
+points = ["block[0]", "block[1]", "block[2]"]
 
 [[supports]]                           # node (or nodes = [...]) and dofs: "all" or names among x y z rx ry rz
 node = "base"
@@ -54,7 +69,7 @@ report = "left[-1]"                    # node whose displacement is summarized (
 
 **Node references** (``node``, ``start``, ``end``, ``points`` entries, ``report``): an integer id (nodes are
 numbered in the order the file creates them: ``[[nodes]]`` first, then lines, polylines, arcs, beams), a node
-name, or ``"NAME[k]"``, the ``k``-th node (negative from the end) of a named line, polyline or arc.
+name, or ``"NAME[k]"``, the ``k``-th node (negative from the end) of a named node block, line, polyline or arc.
 
 Unknown keys are errors (a typo is never ignored). :func:`read` returns the :class:`~corojax.Scene` and the
 analysis table; ``Scene.from_toml`` / ``Scene.to_toml`` wrap :func:`read` / :func:`write`. :func:`write` stores the
@@ -82,14 +97,16 @@ ANALYSES = {
     "arc_length": {"ds", "max_steps", "tangent", "tol", "max_iterations"},
     "dynamic": {"t_end", "dt", "alpha", "mass", "damping", "save_every", "tol", "max_iterations"},
 }
-_TOP = {"title", "gravity", "sections", "nodes", "lines", "polylines", "arcs", "beams", "supports", "loads",
-        "masses", "velocities", "rigid_velocity", "analysis"}
+_TOP = {"title", "gravity", "sections", "materials", "nodes", "lines", "polylines", "arcs", "beams", "solids", "ties",
+        "supports", "loads", "masses", "velocities", "rigid_velocity", "analysis"}
 _KEYS = {
-    "nodes": ({"x"}, {"name", "q"}),
+    "nodes": ({"x"}, {"name", "q", "point"}),
     "lines": ({"start", "end", "section"}, {"name", "n", "up"}),
     "polylines": ({"points", "section"}, {"name", "up"}),
     "arcs": ({"center", "start", "axis", "angle", "section"}, {"name", "n", "up"}),
     "beams": ({"section"}, {"nodes", "connectivity", "up"}),
+    "solids": ({"element", "material"}, {"nodes", "connectivity"}),
+    "ties": ({"node", "points"}, {"stiffness"}),
     "supports": (set(), {"node", "nodes", "dofs"}),
     "loads": ({"node"}, {"force", "moment"}),
     "masses": ({"node", "mass"}, {"inertia"}),
@@ -102,6 +119,14 @@ _SHAPES = {
     "tube": ({"E", "nu", "outer_radius", "thickness"}, BeamSection.tube),
 }
 _RAW = ("E", "G", "A", "Iy", "Iz", "J")
+_MATERIAL = ("E", "nu", "density")
+
+
+def _solid_types() -> dict[str, type]:
+    from .elements.hexa import Hexa8, Hexa20  # noqa: PLC0415
+    from .elements.tetra import Tetra4, Tetra10  # noqa: PLC0415
+
+    return {"tetra4": Tetra4, "tetra10": Tetra10, "hexa8": Hexa8, "hexa20": Hexa20}
 _REF = re.compile(r"^(?P<name>[^\[\]]+)\[(?P<k>-?\d+)\]$")
 
 
@@ -130,6 +155,21 @@ def _section(name: str, table: Any) -> BeamSection:
     keys, make = _SHAPES[shape]
     _check_keys(table, where, keys | {"shape"}, {"density"})
     return make(**{k: float(v) for k, v in table.items() if k != "shape"})
+
+
+def _material(name: str, table: Any):
+    from .sections import Material  # noqa: PLC0415
+
+    where = f"[materials.{name}]"
+    _check_keys(table, where, {"E", "nu"}, {"density"})
+    for k, v in table.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{where}: {k} must be a number, got {v!r}")
+    return Material(**{k: float(v) for k, v in table.items()})
+
+
+def _is_triple(v: Any) -> bool:
+    return isinstance(v, list) and len(v) == 3 and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)
 
 
 class _Reader:
@@ -214,10 +254,7 @@ class _Reader:
             return secs[name]
 
         for where, t in self.items("nodes"):
-            name = self._name(t, where)
-            i = sc.add_node(t["x"], t.get("q"))
-            if name:
-                self.names[name] = i
+            self._nodes(where, t)
         for where, t in self.items("lines"):
             name = self._name(t, where)
             a, b = self.point(t["start"], f"{where} start"), self.point(t["end"], f"{where} end")
@@ -241,6 +278,16 @@ class _Reader:
                     raise ValueError(f"{where}: element {k} must be a pair of node references, got {pair!r}")
                 i, j = (self.ref(p, f"{where} element {k}") for p in pair)
                 sc.add_beam(i, j, section=section(where, t), up=t.get("up", (0.0, 0.0, 1.0)))
+        self._solids()
+        for where, t in self.items("ties"):
+            pts = t["points"]
+            if not isinstance(pts, list) or not pts:
+                raise ValueError(f"{where}: points must be a non-empty list of node references")
+            points = [self.ref(p, f"{where} point {k}") for k, p in enumerate(pts)]
+            try:
+                sc.tie(self.ref(t["node"], where), points, stiffness=t.get("stiffness"))
+            except ValueError as err:
+                raise ValueError(f"{where}: {err}") from None
         for where, t in self.items("supports"):
             if ("node" in t) == ("nodes" in t):
                 raise ValueError(f"{where}: give either node or nodes")
@@ -262,6 +309,60 @@ class _Reader:
         if "title" in data:
             analysis["title"] = str(data["title"])
         return sc, analysis
+
+    def _nodes(self, where, t):
+        """One [[nodes]] table: a node (x a triple) or a block (x a list of triples), rotational or point nodes."""
+        sc, x, point = self.scene, t["x"], t.get("point", False)
+        if not isinstance(point, bool):
+            raise ValueError(f"{where}: point must be true or false, got {point!r}")
+        if point and "q" in t:
+            raise ValueError(f"{where}: point nodes have no orientation; remove q or point = true")
+        name = self._name(t, where)
+        block = isinstance(x, list) and bool(x) and all(isinstance(v, list) for v in x)
+        if not block:
+            i = sc.add_point(x) if point else sc.add_node(x, t.get("q"))
+            if name:
+                self.names[name] = i
+            return
+        if not all(_is_triple(v) for v in x):
+            raise ValueError(f"{where}: x must be 3 numbers or a list of 3-number lists")
+        if point:
+            ids = sc.add_points(np.asarray(x, dtype=np.float64))
+        else:
+            q = t.get("q")
+            if q is not None and (not isinstance(q, list) or len(q) != len(x)):
+                raise ValueError(f"{where}: q must list one quaternion per node ({len(x)})")
+            ids = [sc.add_node(xi, None if q is None else q[k]) for k, xi in enumerate(x)]
+        if name:
+            self.groups[name] = list(ids)
+
+    def _solids(self):
+        table = self.data.get("materials", {})
+        if not isinstance(table, dict):
+            raise ValueError("[materials] must be a table of named solid materials")
+        mats = {name: _material(name, t) for name, t in table.items()}
+        kinds = _solid_types()
+        for where, t in self.items("solids"):
+            kind = t["element"]
+            if kind not in kinds:
+                raise ValueError(f"{where}: element must be one of {', '.join(kinds)}, got {kind!r}")
+            if t["material"] not in mats:
+                raise ValueError(f"{where}: unknown material {t['material']!r} (defined: {', '.join(sorted(mats)) or 'none'})")
+            if ("nodes" in t) == ("connectivity" in t):
+                raise ValueError(f"{where}: give either nodes = [...] (one element) or connectivity = [[...], ...]")
+            rows = [t["nodes"]] if "nodes" in t else t["connectivity"]
+            n = kinds[kind].n_nodes
+            if not isinstance(rows, list) or not rows:
+                raise ValueError(f"{where}: connectivity must be a non-empty list of elements")
+            conn = []
+            for k, row in enumerate(rows):
+                if not isinstance(row, list) or len(row) != n:
+                    raise ValueError(f"{where}: element {k} must list {n} node references ({kind}), got {row!r}")
+                conn.append([self.ref(r, f"{where} element {k}") for r in row])
+            try:
+                self.scene.add_solids(kinds[kind], np.asarray(conn, dtype=np.int64), material=mats[t["material"]])
+            except ValueError as err:
+                raise ValueError(f"{where}: {err}") from None
 
     def _chain(self, where, t, points, sec):
         name = self._name(t, where)
@@ -365,8 +466,6 @@ def _concrete(v: Any, what: str) -> np.ndarray:
 
 def dumps(scene, analysis: dict | None = None) -> str:
     """The TOML text of ``scene`` (exact state: explicit nodes, connectivity blocks, raw section constants)."""
-    if scene.n_solids() or any(scene._block_point):
-        raise ValueError("to_toml: scene files hold beams and rotational nodes; solids and point nodes are not written yet")
     lines: list[str] = []
     analysis = dict(analysis or {})
     if "title" in analysis:
@@ -390,16 +489,46 @@ def dumps(scene, analysis: dict | None = None) -> str:
             if value.ndim:
                 raise ValueError("to_toml: per-element section arrays are not supported in scene files; use one section per block")
             lines.append(f"{field} = {_value(float(value))}")
-    X = np.concatenate([_concrete(b, "node positions") for b in scene._x_blocks])
-    Q = np.concatenate([_concrete(b, "node quaternions") for b in scene._q_blocks])
+    materials: list = []
+    solids = []
+    names = {v: k for k, v in _solid_types().items()}
+    for element, group in scene._solid_blocks.items():
+        for conn, mat in group:
+            for k, m in enumerate(materials):
+                if m is mat:
+                    break
+            else:
+                k = len(materials)
+                materials.append(mat)
+            solids.append((names[element], conn, k))
+    for k, mat in enumerate(materials):
+        lines += ["", f"[materials.m{k}]"]
+        for field in _MATERIAL:
+            value = _concrete(getattr(mat, field), f"material constant {field}")
+            if value.ndim:
+                raise ValueError("to_toml: per-element material arrays are not supported in scene files; use one material per block")
+            lines.append(f"{field} = {_value(float(value))}")
     identity = np.array([1.0, 0.0, 0.0, 0.0])
-    for x, q in zip(X, Q):
-        lines += ["", "[[nodes]]", f"x = {_value(x)}"]
-        if not np.array_equal(q, identity):
-            lines.append(f"q = {_value(q)}")
+    for xb, qb, point in zip(scene._x_blocks, scene._q_blocks, scene._block_point):
+        xb = _concrete(xb, "node positions")
+        if point:  # one block of point nodes
+            lines += ["", "[[nodes]]", "point = true", f"x = {_value(xb)}"]
+            continue
+        for x, q in zip(xb, _concrete(qb, "node quaternions")):
+            lines += ["", "[[nodes]]", f"x = {_value(x)}"]
+            if not np.array_equal(q, identity):
+                lines.append(f"q = {_value(q)}")
     for conn, k, up in blocks:
         lines += ["", "[[beams]]", f"connectivity = {_value(np.asarray(conn))}", f'section = "s{k}"',
                   f"up = {_value(_concrete(up, 'up vector'))}"]
+    for kind, conn, k in solids:
+        lines += ["", "[[solids]]", f'element = "{kind}"', f"connectivity = {_value(np.asarray(conn))}",
+                  f'material = "m{k}"']
+    for node, pts, stiffness in scene._ties:
+        lines += ["", "[[ties]]", f"node = {node}", f"points = {_value(np.asarray(pts))}"]
+        if stiffness is not None:
+            c = _concrete(stiffness, "tie stiffness")
+            lines.append(f"stiffness = {_value(float(c) if c.ndim == 0 else c)}")
     for node, dofs in sorted(scene._fixed.items()):
         lines += ["", "[[supports]]", f"node = {node}", f"dofs = {_value(' '.join(DOF_NAMES[d] for d in sorted(dofs)))}"]
     for node, f, m in scene._loads:

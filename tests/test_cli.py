@@ -97,6 +97,9 @@ def test_run_and_info_space_frame(capsys):
     assert out["success"] and out["tip_node"] == 15 and out["newton_iterations"][0] >= 1
     u = np.array(out["tip_displacement"])
     assert u[0] > 0 and u[1] > 0 and u[2] < 0  # the loaded corner moves with its load
+    assert cli.main(["info", str(EXAMPLES / "post_in_block.toml"), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert (info["nodes"], info["beams"], info["hexa8_elements"], info["tie_links"]) == (25, 6, 4, 5)
 
 
 def test_bad_scene_files_exit_2_with_one_line(tmp_path, capsys):

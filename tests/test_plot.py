@@ -153,3 +153,18 @@ def test_animate_names_a_missing_writer(tmp_path):
     if not animation.writers.is_available("ffmpeg"):
         with pytest.raises(RuntimeError, match="ffmpeg"):
             plot.animate(model, _swing(model), tmp_path / "swing.mp4")
+
+
+def test_cj_plot_is_reached_from_import_corojax_and_imports_matplotlib_lazily():
+    import subprocess  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+
+    code = (
+        "import sys, corojax as cj\n"
+        "assert 'matplotlib' not in sys.modules, 'import corojax imported matplotlib'\n"
+        "assert callable(cj.plot.deformed_shape) and 'corojax.plot' in sys.modules\n"
+        "try:\n    cj.no_such_thing\nexcept AttributeError as e:\n    print('ok', e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("ok") and "no_such_thing" in out.stdout

@@ -73,6 +73,73 @@ dofs = "x y z"
     assert model.dofs.n_free == 18 - 6
 
 
+def _post_in_block_by_api():
+    """examples/post_in_block.toml written with the Python API."""
+    sc = cj.Scene()
+    g = np.array([[x, y, z] for z in (-0.5, 0.0) for y in (-0.5, 0.0, 0.5) for x in (-0.5, 0.0, 0.5)])
+    grid = sc.add_points(g)
+    post = sc.add_beam_line([0.0, 0.0, 0.0], [0.0, 0.0, 3.0], n=6, up=(1.0, 0.0, 0.0),
+                            section=cj.BeamSection.tube(E=2.1e11, nu=0.3, outer_radius=0.1, thickness=0.01, density=7850.0))
+    concrete = cj.Material(E=3.0e10, nu=0.2, density=2400.0)
+    for i, j in [(0, 0), (1, 0), (0, 1), (1, 1)]:
+        c = i + 3 * j
+        corners = [c, c + 1, c + 4, c + 3]
+        sc.add_hexa8([grid[k] for k in corners + [k + 9 for k in corners]], material=concrete)
+    sc.tie(post[0], [grid[k] for k in (13, 10, 12, 14, 16)])
+    for k in range(9):
+        sc.fix(grid[k])
+    sc.add_load(post[-1], force=(2.0e4, 0.0, 0.0))
+    return sc, post
+
+
+def test_solids_and_ties_file_builds_what_the_api_builds(tmp_path):
+    scene = cj.Scene.from_toml(EXAMPLES / "post_in_block.toml")
+    api, post = _post_in_block_by_api()
+    assert scene.analysis["report"] == post[-1] == 24
+    model = scene.build()
+    assert [g.count for g in model.solids] == [4] and model.ties.nodes.array.shape == (5, 2)
+    _same_models(model, api.build())
+    # round trip with more kinds: a Tetra4 block of another material, a tie with its own stiffnesses, rotated nodes
+    nodes = scene.add_points([[2.0, 0.0, 0.0], [3.0, 0.0, 0.0], [2.0, 1.0, 0.0], [2.0, 0.0, 1.0]])
+    scene.add_tetra4(nodes, material=cj.Material(E=1e9, nu=0.35))
+    hub = scene.add_node([2.2, 0.2, 0.2], q=[np.cos(0.2), 0.0, np.sin(0.2), 0.0])
+    scene.add_beam(hub, post[-1], section=cj.BeamSection.circle(E=1e9, nu=0.3, radius=0.01))
+    scene.tie(hub, nodes[:3], stiffness=[1e9, 2e9, 3e9])
+    path = tmp_path / "again.toml"
+    scene.to_toml(path, scene.analysis)
+    again = cj.Scene.from_toml(path)
+    assert again.analysis == scene.analysis
+    _same_models(again.build(), scene.build())
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("[[nodes]]\npoint = true\nx = [0.0, 0.0, 0.0]\nq = [1.0, 0.0, 0.0, 0.0]\n", "point nodes have no orientation"),
+        ("[[nodes]]\nx = [[0.0, 0.0, 0.0], [1.0, 0.0]]\n", "a list of 3-number lists"),
+        ("[materials.m]\nE = 1.0\n", r"missing key\(s\) nu"),
+        ("[[nodes]]\nname = 'b'\npoint = true\nx = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\n"
+         "[materials.m]\nE = 1.0\nnu = 0.3\n[[solids]]\nelement = 'tetra4'\nmaterial = 'm'\nnodes = [0, 1, 2]\n",
+         "must list 4 node references"),
+        ("[[solids]]\nelement = 'wedge6'\nmaterial = 'm'\nnodes = [0]\n", "element must be one of tetra4"),
+        ("[[nodes]]\nname = 'b'\npoint = true\nx = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\n"
+         "[[solids]]\nelement = 'tetra4'\nmaterial = 'steel'\nnodes = ['b[0]', 'b[1]', 'b[2]', 'b[3]']\n",
+         "unknown material 'steel'"),
+        ("[[nodes]]\nx = [0.0, 0.0, 0.0]\n[[ties]]\nnode = 0\npoints = ['nope']\n", "ties.*point 0: unknown node reference 'nope'"),
+        ("[[nodes]]\nx = [0.0, 0.0, 0.0]\n[[ties]]\nnode = 0\npoints = []\n", "points must be a non-empty list"),
+        ("[[nodes]]\nx = [0.0, 0.0, 0.0]\n[[ties]]\nnode = 0\npoints = [0]\n", "ties.*rotational node"),
+    ],
+)
+def test_bad_solid_and_tie_entries_raise_value_errors(body, message):
+    with pytest.raises(ValueError, match=message):
+        _read_and_build("\n" + body)
+
+
+def _read_and_build(text):
+    scene, _ = scene_file.read(text)
+    return scene.build()
+
+
 @pytest.mark.parametrize(
     ("body", "message"),
     [
