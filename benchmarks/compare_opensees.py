@@ -10,28 +10,36 @@ connectivity, section constants, supports and world-axis dead loads):
   ``cj.scenes.cantilever_end_moment_solution`` over L.
 - ``bend_45``: ``cj.scenes.bend_45(8, load=P)`` (Bathe-Bolourchi), P = 300, 450, 600, each solved from P = 0.
   Reference: the tip coordinates of Simo & Vu-Quoc (1986) in ``cj.scenes.BEND_45_REFERENCE`` (4 digits). Error:
-  ``|tip - tip_ref| / |tip_ref|`` (as in ``tests/test_statics.py``); ``tip_distance_between_codes``: ``|tip_os -
-  tip_cj|`` over the same.
+  ``|tip - tip_ref| / |tip_ref|`` (as in ``tests/test_statics.py``).
 
-The same convergence test on both sides: OpenSees ``test('NormUnbalance', tol * |f_ref|, max_iterations)`` (2-norm
-of the unbalanced nodal forces and moments) and corojax ``solve_static(tol=tol, max_iterations=...)`` (``|r| <= tol
-|f_ref|`` over the free dofs, AND the last increment below ``increment_tol``, default ``1e-6``, which OpenSees does
-not check), ``|f_ref|`` the norm of the full reference load, ``tol`` = ``--tol`` (default 1e-8, corojax's float64
-default), ``max_iterations`` = ``--max-iterations`` (default 25, corojax's default) per load step. OpenSees:
-``elasticBeamColumn`` elements with ``geomTransf('Corotational', ..., 0, 0, 1)`` (both sections are square, so
-the orientation vector only names the axes), ``ndm=3, ndf=6``, ``LoadControl(1 / N)``, ``Newton`` (tangent formed
-every iteration), ``BandGeneral`` system with ``RCM`` numbering, ``Plain`` constraints; ``analyze(1)`` N times, the
-Newton iterations summed over the steps from ``testIter()``.
+Convergence tests. corojax: ``solve_static(tol=--tol, max_iterations=--max-iterations)`` (defaults 1e-8 and 25,
+its own float64 defaults): ``|r| <= tol |f_ref|`` (2-norm over the free dofs, ``|f_ref|`` the norm of the full
+reference load) or an increment at the round-off level (``<= 100 eps``), AND the last increment ``<= 1e-6`` (max
+norm, translations over the model's length scale: 1 for ``end_moment``, 76.5 for ``bend_45``). OpenSees has no
+such combined test; one row per test of ``--opensees-tests``, each with ``max_iterations`` per load step:
+``NormUnbalance`` at ``tol |f_ref|`` (2-norm of the unbalanced forces and moments: corojax's residual half, without
+its round-off escape, so OpenSees fails where the residual cannot get below ``tol |f_ref|`` in float64) and
+``NormDispIncr`` at ``--increment-tol`` (default 1e-6: the 2-norm of the whole increment, translations in model
+units, rotations in radians; corojax's increment half, stricter on translations where the length scale is above
+1, and no residual check). ``tip_distance_to_corojax`` on the OpenSees rows: ``|tip_os - tip_cj|`` (the corojax
+equal-step row). OpenSees model: ``elasticBeamColumn`` elements with ``geomTransf('Corotational', ..., 0, 0, 1)``
+(both sections are square, so the orientation vector only names the axes), ``ndm=3, ndf=6``,
+``LoadControl(1 / N)``, ``Newton`` (tangent formed every iteration), ``BandGeneral`` system with ``RCM``
+numbering, ``Plain`` constraints; ``analyze(1)`` N times, the Newton iterations summed over the steps from
+``testIter()``.
 
 Load steps. For each code the smallest number N of equal load steps that converges, from the ladder ``--ladder``
 (1, 2, 3, 5, 10, 20, 50, 100, 200, 500), then bisected between the last failure and the first success (an N
 between them can fail again: convergence need not be monotone in N; the reported N converged, the N - 1 below it
 failed where ``bisected`` is true). corojax's equal-step mode is ``solve_static(steps=N, max_cutbacks=0)`` (no
-load-increment halving, the same rule as ``LoadControl``). The row ``corojax_default`` is ``solve_static(model,
-steps=1)`` with its default cut-back (an attempt that fails halves the load increment, at most 10 times per level,
-growing back after a success): ``cutbacks`` failed attempts; ``StaticResult`` does not report how many sub-steps
-succeeded, so ``load_increments_taken`` is ``>= 1 + cutbacks`` in that row's meaning (at least one success after
-each failure) and is given as that lower bound.
+load-increment halving, the same rule as ``LoadControl``). The second corojax row (``mode`` "default
+cut-back") searches the same way with solve_static's default cut-back, ``max_cutbacks=10`` (an attempt that fails
+halves the load increment, at most 10 times per level, and it grows back after a success): ``steps`` is then the
+number of load levels requested, ``cutbacks`` the failed attempts; ``StaticResult`` does not report how many
+sub-steps succeeded, so with cut-backs ``load_increments_taken`` is None and ``load_increments_taken_range`` gives
+``[steps, steps + cutbacks]`` (the increment is always ``1 / (steps 2^k)``; each success below the full increment
+undoes one halving, so there are at most ``cutbacks`` of those, plus at most one full-size success per level);
+``iterations`` counts those of the failed attempts too.
 
 Times: OpenSees ``wall_s`` is the median of ``--repeats`` complete runs at the chosen N (model definition plus
 ``analyze``; ``analysis_s`` the ``analyze`` part alone); corojax ``first_call_s`` is the first call at N (trace,
@@ -40,7 +48,7 @@ compile, run), ``wall_s`` the median of ``--repeats`` further calls (no recompil
 jobs: the 1-minute load average is recorded before and after each row.
 
     python benchmarks/compare_opensees.py [--sizes 10 100 1000] [--loads 300 450 600] [--repeats 3]
-        [--only end_moment bend_45] [--out FILE] [--plot FILE.png]
+        [--only end_moment bend_45] [--opensees-tests NormUnbalance NormDispIncr] [--out FILE] [--plot FILE.png]
 
 Needs ``openseespy`` (``pip install -e ".[peers]"``). Without it (or with ``COROJAX_BENCH_NO_OPENSEES=1`` in the
 environment, which makes the script behave as if it were absent) it prints one message to stderr and exits with
@@ -180,7 +188,7 @@ def _fixed_dofs(model) -> np.ndarray:
     return fixed.reshape(-1, 6)
 
 
-def opensees_run(ops, model, steps: int, tol: float, max_iterations: int) -> dict:
+def opensees_run(ops, model, steps: int, test: str, tol: float, increment_tol: float, max_iterations: int) -> dict:
     """Define ``model`` in OpenSees and analyze it in ``steps`` equal load steps: converged, iterations, times, x."""
     t0 = time.perf_counter()
     ops.wipe()
@@ -210,7 +218,10 @@ def opensees_run(ops, model, steps: int, tol: float, max_iterations: int) -> dic
     ops.system("BandGeneral")
     ops.numberer("RCM")
     ops.constraints("Plain")
-    ops.test("NormUnbalance", tol * f_ref, max_iterations, 0)
+    if test == "NormUnbalance":
+        ops.test("NormUnbalance", tol * f_ref, max_iterations, 0)
+    else:
+        ops.test("NormDispIncr", increment_tol, max_iterations, 0)
     ops.algorithm("Newton")
     ops.integrator("LoadControl", 1.0 / steps)
     ops.analysis("Static")
@@ -280,32 +291,36 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
     rows = []
     base = {"problem": name, **setting, "free_dofs": int(model.dofs.n_free)}
 
-    # OpenSees: smallest N, then repeats at N
-    load0 = _load_average()
-    n_os, tried, bisected = smallest_steps(
-        lambda n: opensees_run(ops, model, n, args.tol, args.max_iterations), args.ladder)
-    row = {**base, "code": "opensees", "mode": "LoadControl, equal steps", "steps_tried": tried,
-           "bisected": bisected, "steps": n_os, "converged": n_os is not None}
-    if n_os is not None:
-        runs = [opensees_run(ops, model, n_os, args.tol, args.max_iterations) for _ in range(max(args.repeats, 1))]
-        r = runs[0]
-        wall = statistics.median(o["wall_s"] for o in runs)
-        analysis = statistics.median(o["analysis_s"] for o in runs)
-        row.update({"load_increments_taken": n_os, "iterations": r["iterations"], "wall_s": _round(wall),
-                    "analysis_s": _round(analysis), "define_s": _round(statistics.median(o["define_s"] for o in runs)),
-                    "s_per_iteration": _round(analysis / max(r["iterations"], 1), 6),
-                    "wall_s_all": [_round(o["wall_s"]) for o in runs],
-                    **accuracy(name, setting, r["x"], np.asarray(model.x0))})
-    row["load_average_1min"] = [load0, _load_average()]
-    rows.append(row)
-    print(f"  opensees  {name} {setting}: steps {n_os} tried {tried} wall {row.get('wall_s')} s", file=sys.stderr,
-          flush=True)
-
-    # corojax, equal steps (no cut-back) and default settings (steps=1, cut-back)
-    for mode, cut in (("equal steps (max_cutbacks=0)", 0), ("default (steps=1, cut-back on)", None)):
+    # OpenSees, each convergence test: smallest N, then repeats at N
+    for test in args.opensees_tests:
         load0 = _load_average()
-        kwargs = dict(tol=args.tol, max_iterations=args.max_iterations,
-                      max_cutbacks=0 if cut == 0 else 10)
+
+        def run(n, test=test):
+            return opensees_run(ops, model, n, test, args.tol, args.increment_tol, args.max_iterations)
+
+        n_os, tried, bisected = smallest_steps(run, args.ladder)
+        row = {**base, "code": "opensees", "mode": f"LoadControl, equal steps, test {test}", "steps_tried": tried,
+               "bisected": bisected, "steps": n_os, "converged": n_os is not None}
+        if n_os is not None:
+            runs = [run(n_os) for _ in range(max(args.repeats, 1))]
+            r = runs[0]
+            wall = statistics.median(o["wall_s"] for o in runs)
+            analysis = statistics.median(o["analysis_s"] for o in runs)
+            row.update({"load_increments_taken": n_os, "iterations": r["iterations"], "wall_s": _round(wall),
+                        "analysis_s": _round(analysis),
+                        "define_s": _round(statistics.median(o["define_s"] for o in runs)),
+                        "s_per_iteration": _round(analysis / max(r["iterations"], 1), 6),
+                        "wall_s_all": [_round(o["wall_s"]) for o in runs],
+                        **accuracy(name, setting, r["x"], np.asarray(model.x0))})
+        row["load_average_1min"] = [load0, _load_average()]
+        rows.append(row)
+        print(f"  opensees  {name} {setting} {test}: steps {n_os} tried {tried} wall {row.get('wall_s')} s",
+              file=sys.stderr, flush=True)
+
+    # corojax: equal steps (no cut-back), then with the default cut-back
+    for mode, cut in (("equal steps (max_cutbacks=0)", 0), ("default cut-back (max_cutbacks=10)", 10)):
+        load0 = _load_average()
+        kwargs = dict(tol=args.tol, max_iterations=args.max_iterations, max_cutbacks=cut)
         first_calls = {}
 
         def run(n, kwargs=kwargs, first_calls=first_calls):
@@ -313,20 +328,16 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
             first_calls.setdefault(n, out["wall_s"])  # the first call of each N compiles
             return out
 
-        if cut == 0:
-            n_cj, tried, bisected = smallest_steps(run, args.ladder)
-        else:
-            out = run(1)
-            n_cj, tried, bisected = (1 if out["converged"] else None), [(1, out["converged"])], False
+        n_cj, tried, bisected = smallest_steps(run, args.ladder)
         row = {**base, "code": "corojax", "mode": mode, "steps_tried": tried, "bisected": bisected,
                "steps": n_cj, "converged": n_cj is not None}
         if n_cj is not None:
             runs = [run(n_cj) for _ in range(max(args.repeats, 1))]
             r = runs[0]
             wall = statistics.median(o["wall_s"] for o in runs)
-            taken = n_cj if cut == 0 else n_cj + r["cutbacks"]
-            row.update({"load_increments_taken": taken if cut == 0 else None,
-                        "load_increments_taken_at_least": taken, "cutbacks": r["cutbacks"],
+            exact = r["cutbacks"] == 0  # no failed attempt: one sub-step per level
+            row.update({"load_increments_taken": n_cj if exact else None,
+                        "load_increments_taken_range": [n_cj, n_cj + r["cutbacks"]], "cutbacks": r["cutbacks"],
                         "iterations": r["iterations"], "iterations_per_step": r["iterations_per_step"],
                         "first_call_s": _round(first_calls[n_cj], 3), "wall_s": _round(wall),
                         "s_per_iteration": _round(wall / max(r["iterations"], 1), 6),
@@ -336,11 +347,10 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
         rows.append(row)
         print(f"  corojax   {name} {setting} {mode}: steps {n_cj} tried {tried} wall {row.get('wall_s')} s "
               f"first {row.get('first_call_s')} s", file=sys.stderr, flush=True)
-    os_row, cj_row = rows[0], rows[1]
-    if os_row.get("tip") and cj_row.get("tip"):
-        d = float(np.linalg.norm(np.subtract(os_row["tip"], cj_row["tip"])))
-        for r in rows:
-            r["tip_distance_between_codes"] = d
+    cj_tip = next((r.get("tip") for r in rows if r["code"] == "corojax"), None)  # the equal-step row
+    for r in rows:
+        if r["code"] == "opensees" and r.get("tip") and cj_tip:
+            r["tip_distance_to_corojax"] = float(np.linalg.norm(np.subtract(r["tip"], cj_tip)))
     return rows
 
 
@@ -355,16 +365,18 @@ def plot(rows: list[dict], path: str) -> None:
         lab = f"{r['problem']}\n{r['elements']} el" + (f", P={r['load']:g}" if "load" in r else "")
         if lab not in labels:
             labels.append(lab)
-    series = {"OpenSees (equal steps)": ("opensees", None), "corojax (equal steps)": ("corojax", "equal"),
-              "corojax (steps=1, cut-back)": ("corojax", "default")}
+    series = {f"OpenSees ({t})": ("opensees", f"LoadControl, equal steps, test {t}")
+              for t in ("NormUnbalance", "NormDispIncr") if any(r["mode"].endswith(t) for r in rows)}
+    series["corojax (equal steps)"] = ("corojax", "equal")
+    series["corojax (cut-back on: levels requested)"] = ("corojax", "default")
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
     width = 0.8 / len(series)
     for k, (name, (code, mode)) in enumerate(series.items()):
-        sel = [r for r in rows if r["code"] == code and (mode is None or r["mode"].startswith(mode))]
-        xs = np.arange(len(sel)) + (k - 1) * width
+        sel = [r for r in rows if r["code"] == code and r["mode"].startswith(mode)]
+        xs = np.arange(len(sel)) + (k - (len(series) - 1) / 2) * width
         for ax, key in zip(axes, ("steps", "iterations", "wall_s")):
             ax.bar(xs, [r.get(key) or 0 for r in sel], width, label=name)
-    for ax, title in zip(axes, ("equal load steps needed (default row: requested)", "Newton iterations, total",
+    for ax, title in zip(axes, ("equal load steps needed (0: none converged)", "Newton iterations, total",
                                 "wall time [s] (corojax: compile excluded)")):
         ax.set_xticks(np.arange(len(labels)))
         ax.set_xticklabels(labels, fontsize=7)
@@ -383,6 +395,10 @@ def main(argv=None) -> int:
     parser.add_argument("--ladder", type=int, nargs="+", default=list(DEFAULT_LADDER),
                         help="equal load step counts tried, in order")
     parser.add_argument("--tol", type=float, default=1e-8, help="residual tolerance relative to |f_ref|")
+    parser.add_argument("--increment-tol", type=float, default=1e-6,
+                        help="OpenSees NormDispIncr tolerance (2-norm of the increment)")
+    parser.add_argument("--opensees-tests", nargs="+", choices=["NormUnbalance", "NormDispIncr"],
+                        default=["NormUnbalance", "NormDispIncr"], help="OpenSees convergence tests, one row each")
     parser.add_argument("--max-iterations", type=int, default=25, help="Newton iterations per load step")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs at the chosen step count")
     parser.add_argument("--out", default=os.path.join(_HERE, "results", "compare_opensees.json"),
@@ -410,7 +426,8 @@ def main(argv=None) -> int:
     for name, setting, factory in problems(args):
         rows += compare(name, setting, factory, ops, args)
     report = {"benchmark": "compare_opensees", **machine(openseespy=os_version), "jax_backend": jax.default_backend(),
-              "tol": args.tol, "max_iterations": args.max_iterations, "ladder": args.ladder, "repeats": args.repeats,
+              "tol": args.tol, "increment_tol": args.increment_tol,
+              "opensees_tests": args.opensees_tests, "max_iterations": args.max_iterations, "ladder": args.ladder, "repeats": args.repeats,
               "total_s": round(time.perf_counter() - t0, 1),
               "error": {"end_moment": "|tip - (R, 0, R)| / L, R = 2 L / pi (node_error: max node distance from the "
                                       "chord-polygon closed form / L)",
