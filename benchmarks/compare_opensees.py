@@ -43,7 +43,8 @@ undoes one halving, so there are at most ``cutbacks`` of those, plus at most one
 
 Times: OpenSees ``wall_s`` is the median of ``--repeats`` complete runs at the chosen N (model definition plus
 ``analyze``; ``analysis_s`` the ``analyze`` part alone); corojax ``first_call_s`` is the first call at N (trace,
-compile, run), ``wall_s`` the median of ``--repeats`` further calls (no recompilation). ``s_per_iteration`` is
+compile, run; ``first_call_compiled`` is false where an earlier row had compiled the same program: bend_45 at
+another load), ``wall_s`` the median of ``--repeats`` further calls (no recompilation). ``s_per_iteration`` is
 ``wall_s`` (OpenSees: ``analysis_s``) over the Newton iterations. The machine's cores may be shared with other
 jobs: the 1-minute load average is recorded before and after each row.
 
@@ -226,18 +227,22 @@ def opensees_run(ops, model, steps: int, test: str, tol: float, increment_tol: f
     ops.integrator("LoadControl", 1.0 / steps)
     ops.analysis("Static")
     t1 = time.perf_counter()
-    iterations, done = 0, 0
+    iterations, done, norm_at_failure = 0, 0, None
     for _ in range(steps):
         ok = ops.analyze(1)
         iterations += int(ops.testIter())
         if ok != 0:
+            norms = list(ops.testNorm())
+            norm_at_failure = float(norms[-1]) if norms else None  # the test's norm after its last iteration
             break
         done += 1
     t2 = time.perf_counter()
     x = np.array([ops.nodeCoord(i + 1) for i in range(model.n_nodes)]) + np.array(
         [ops.nodeDisp(i + 1)[:3] for i in range(model.n_nodes)])
     ops.wipe()
-    return {"converged": done == steps, "steps_done": done, "iterations": iterations, "define_s": t1 - t0,
+    return {"converged": done == steps, "steps_done": done, "iterations": iterations,
+            "norm_at_failure": norm_at_failure, "test_tolerance": tol * f_ref if test == "NormUnbalance" else increment_tol,
+            "define_s": t1 - t0,
             "analysis_s": t2 - t1, "wall_s": t2 - t0, "x": x}
 
 
@@ -285,6 +290,9 @@ def _round(v, digits=5):
     return None if v is None else round(float(v), digits)
 
 
+_COMPILED: set = set()  # (problem, elements, steps, max_cutbacks) corojax has compiled in this process
+
+
 def compare(name, setting, factory, ops, args) -> list[dict]:
     """The OpenSees row, the corojax equal-step row and the corojax default row of one problem."""
     model = factory().build()
@@ -297,6 +305,12 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
 
         def run(n, test=test):
             return opensees_run(ops, model, n, test, args.tol, args.increment_tol, args.max_iterations)
+
+        last = {}
+
+        def run(n, run=run, last=last):
+            last.update(out := run(n))
+            return out
 
         n_os, tried, bisected = smallest_steps(run, args.ladder)
         row = {**base, "code": "opensees", "mode": f"LoadControl, equal steps, test {test}", "steps_tried": tried,
@@ -312,6 +326,9 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
                         "s_per_iteration": _round(analysis / max(r["iterations"], 1), 6),
                         "wall_s_all": [_round(o["wall_s"]) for o in runs],
                         **accuracy(name, setting, r["x"], np.asarray(model.x0))})
+        else:  # why the last (largest) N failed: the test's norm at the end of its failed step, and its tolerance
+            row.update({"failed_at_step": last["steps_done"] + 1, "norm_at_failure": last["norm_at_failure"],
+                        "test_tolerance": last["test_tolerance"]})
         row["load_average_1min"] = [load0, _load_average()]
         rows.append(row)
         print(f"  opensees  {name} {setting} {test}: steps {n_os} tried {tried} wall {row.get('wall_s')} s",
@@ -323,9 +340,12 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
         kwargs = dict(tol=args.tol, max_iterations=args.max_iterations, max_cutbacks=cut)
         first_calls = {}
 
-        def run(n, kwargs=kwargs, first_calls=first_calls):
+        def run(n, kwargs=kwargs, first_calls=first_calls, cut=cut):
+            key = (name, setting["elements"], n, cut)  # bend_45 at another load: the same program
             out = corojax_run(model, n, **kwargs)
-            first_calls.setdefault(n, out["wall_s"])  # the first call of each N compiles
+            if n not in first_calls:
+                first_calls[n] = (out["wall_s"], key not in _COMPILED)
+                _COMPILED.add(key)
             return out
 
         n_cj, tried, bisected = smallest_steps(run, args.ladder)
@@ -339,7 +359,8 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
             row.update({"load_increments_taken": n_cj if exact else None,
                         "load_increments_taken_range": [n_cj, n_cj + r["cutbacks"]], "cutbacks": r["cutbacks"],
                         "iterations": r["iterations"], "iterations_per_step": r["iterations_per_step"],
-                        "first_call_s": _round(first_calls[n_cj], 3), "wall_s": _round(wall),
+                        "first_call_s": _round(first_calls[n_cj][0], 3),
+                        "first_call_compiled": first_calls[n_cj][1], "wall_s": _round(wall),
                         "s_per_iteration": _round(wall / max(r["iterations"], 1), 6),
                         "wall_s_all": [_round(o["wall_s"]) for o in runs],
                         **accuracy(name, setting, r["x"], np.asarray(model.x0))})
