@@ -397,7 +397,7 @@ def plot(rows: list[dict], path: str) -> None:
         xs = np.arange(len(sel)) + (k - (len(series) - 1) / 2) * width
         for ax, key in zip(axes, ("steps", "iterations", "wall_s")):
             ax.bar(xs, [r.get(key) or 0 for r in sel], width, label=name)
-    for ax, title in zip(axes, ("equal load steps needed (0: none converged)", "Newton iterations, total",
+    for ax, title in zip(axes, ("equal load steps needed (no bar: none converged)", "Newton iterations, total",
                                 "wall time [s] (corojax: compile excluded)")):
         ax.set_xticks(np.arange(len(labels)))
         ax.set_xticklabels(labels, fontsize=7)
