@@ -74,13 +74,55 @@ def internal_force(model: Model, x: Positions, q: Quaternions) -> Float[Array, "
 
 
 def _assemble_forces(model: Model, fe, fs: tuple) -> Float[Array, " dofs"]:
-    """Beam forces ``fe`` ``(e, 12)`` (or None) and solid group forces ``fs`` scattered onto all dofs."""
-    f = jnp.zeros(model.dofs.n_dofs, model.x0.dtype)
+    """Beam forces ``fe`` ``(e, 12)`` (or None) and solid group forces ``fs`` summed onto all dofs."""
+    n = model.dofs.n_dofs
+    f = None
     if fe is not None:
-        f = f.at[model.dofs.beam_dofs.array.reshape(-1)].add(fe.reshape(-1))
+        f = slot_sum(fe.reshape(-1), model.dofs.beam_dofs.array.reshape(-1), n)
     for dofs, fg in zip(model.dofs.solid_dofs, fs):
-        f = f.at[dofs.array.reshape(-1)].add(fg.reshape(-1))
-    return f
+        fg = slot_sum(fg.reshape(-1), dofs.array.reshape(-1), n)
+        f = fg if f is None else f + fg
+    return jnp.zeros(n, model.x0.dtype) if f is None else f
+
+
+def slot_sum(entries: Float[Array, " m"], slots: np.ndarray, n_slots: int) -> Float[Array, " n_slots"]:
+    """``zeros(n_slots).at[slots].add(entries)`` for a static (NumPy) index array ``slots`` ``(m,)``, written as
+    gathers: slot ``s`` gets ``e_1 + e_2 + ...``, its entries in increasing order (the sequence a scatter-add
+    performs, so the result is the same to the bit). Entries whose slot is ``>= n_slots`` are dropped.
+
+    Why not the scatter: under ``vmap`` (a batch of models) XLA:CPU makes the batch the minor axis of the
+    scatter's updates, so every element matrix is first written out transposed, with strided reads (``jax.profiler``
+    trace of a batch of 1000 ``bend_45`` models, 8 elements, CRF tangent, 36 Newton passes: that copy took 3.2 s of
+    the program's 9.1 s); the gathers read each item's entries in place. Unbatched it is faster too (one model, CPU
+    time, 2 cores shared): 1e5 beam elements, tangent values 120 -> 60 ms, forces 4.3 -> 2.3 ms. Slots are grouped
+    by their number of entries ``c``: one ``(slots_c, c)`` table of gathers each, then one gather puts the groups
+    in slot order: ``m + n_slots`` gathers in all.
+    """
+    slots = np.asarray(slots).reshape(-1)
+    keep = np.flatnonzero(slots < n_slots)
+    s = slots[keep]
+    order = np.argsort(s, kind="stable")
+    idx, s = keep[order], s[order]  # entry ids sorted by slot, in increasing entry order within each slot
+    counts = np.bincount(s, minlength=n_slots)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    parts, where = [], np.empty(n_slots, np.int64)
+    offset = 0
+    for c in np.unique(counts):
+        members = np.flatnonzero(counts == c)
+        where[members] = offset + np.arange(members.size)
+        offset += members.size
+        if c == 0:
+            parts.append(jnp.zeros((members.size,), entries.dtype))
+            continue
+        table = idx[start[members][:, None] + np.arange(c)[None, :]]  # (members, c)
+        part = entries[table[:, 0]]
+        for j in range(1, int(c)):
+            part = part + entries[table[:, j]]
+        parts.append(part)
+    if len(parts) == 1:
+        out = parts[0]
+        return out if np.array_equal(where, np.arange(n_slots)) else out[where]
+    return jnp.concatenate(parts)[where]
 
 
 def node_mass(model: Model) -> Float[Array, " nodes"]:
@@ -158,31 +200,40 @@ def _tangent_values(model: Model, x, q, load_factor, Ke, tangent: AbstractTangen
     values = beam_block_values(model, Ke) if Ke is not None else jnp.zeros((nnz,), x.dtype)
     for g, entries, slots in zip(model.solids, d.solid_entries, d.solid_slots):
         Ks = jax.vmap(lambda xe, X0e, mat: tangent.solid(g.element, xe, X0e, mat))(*_solid_state(model, g, x), g.material)
-        values = values + jax.ops.segment_sum(Ks.reshape(-1)[entries.array], jnp.asarray(slots.array), num_segments=nnz)
+        values = values + slot_sum(Ks.reshape(-1), _slot_map(Ks.size, entries.array, slots.array, nnz), nnz)
     m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
     K_load = -load_factor * jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)
-    return values.at[d.node_rot_slots.array].add(K_load.reshape(-1)[d.node_rot_entries.array])
+    load_map = _slot_map(K_load.size, d.node_rot_entries.array, d.node_rot_slots.array, nnz)
+    return values + slot_sum(K_load.reshape(-1), load_map, nnz)
+
+
+def _slot_map(size: int, entries: np.ndarray, slots: np.ndarray, nnz: int) -> np.ndarray:
+    """``(size,)`` slot of each flat entry; ``nnz`` (dropped) for entries not listed in ``entries``."""
+    slot_map = np.full(size, nnz, dtype=np.int64)
+    slot_map[np.asarray(entries)] = np.asarray(slots)
+    return slot_map
 
 
 def _beam_slot_map(dofs) -> np.ndarray:
     """``(144 e,)`` slot in the sparsity pattern of every entry of every element matrix; ``nnz`` (out of range,
     dropped) where its row or column is fixed. NumPy at trace time (static topology)."""
     nnz = dofs.pattern_rows.array.shape[0]
-    slot_map = np.full(dofs.beam_dofs.array.shape[0] * 144, nnz, dtype=np.int32)
-    slot_map[dofs.beam_entries.array] = dofs.beam_slots.array
-    return slot_map
+    return _slot_map(dofs.beam_dofs.array.shape[0] * 144, dofs.beam_entries.array, dofs.beam_slots.array, nnz)
 
 
 def beam_block_values(model: Model, Ke: Float[Array, "e 12 12"]) -> Float[Array, " nnz"]:
-    """Element matrices ``(e, 12, 12)`` (element dofs) assembled on the free-dof pattern, ``(nnz,)``: one
-    scatter-add of all ``144 e`` entries, those on fixed dofs dropped."""
+    """Element matrices ``(e, 12, 12)`` (element dofs) assembled on the free-dof pattern, ``(nnz,)``: the sum of
+    all ``144 e`` entries per slot (:func:`slot_sum`), those on fixed dofs dropped."""
     nnz = model.dofs.pattern_rows.array.shape[0]
-    return jnp.zeros((nnz,), Ke.dtype).at[_beam_slot_map(model.dofs)].add(Ke.reshape(-1), mode="drop")
+    return slot_sum(Ke.reshape(-1), _beam_slot_map(model.dofs), nnz)
 
 
 def expand_free(model: Model, du_free: Float[Array, " free"]) -> Float[Array, "nodes 6"]:
-    """Free-dof vector to per-node ``(dx, dphi)`` with zeros at fixed dofs, ``(n_nodes, 6)``."""
-    du = jnp.zeros(model.dofs.n_dofs, du_free.dtype).at[model.dofs.free.array].set(du_free)
+    """Free-dof vector to per-node ``(dx, dphi)`` with zeros at fixed dofs, ``(n_nodes, 6)`` (a gather: no
+    scatter under ``vmap``)."""
+    g2f = np.asarray(model.dofs.global_to_free.array)
+    padded = jnp.concatenate([du_free, jnp.zeros((1,), du_free.dtype)])
+    du = padded[np.where(g2f >= 0, g2f, du_free.shape[0])]
     return du.reshape(model.n_nodes, 6)
 
 

@@ -218,9 +218,38 @@ class SparsityPattern(eqx.Module):
 
 
 def to_dense(pattern: SparsityPattern, values: Float[Array, " nnz"]) -> Float[Array, "n n"]:
-    """Scatter ``values (nnz,)`` into a dense ``(n, n)`` matrix."""
+    """Scatter ``values (nnz,)`` into a dense ``(n, n)`` matrix.
+
+    With a concrete pattern (the usual case: ``Model.dofs.pattern()`` is concrete even under ``jit``) this is one
+    gather from ``values`` and an appended zero through a static ``(n, n)`` slot table: no scatter, which under
+    ``vmap`` XLA:CPU runs with the batch as the minor axis and then transposes (``jax.profiler`` trace of a batch of
+    1000 ``bend_45`` solves, 48 dofs: zero fill, scatter and transposing copy took 1.1 s of the 9.1 s run)."""
+    return _to_dense(pattern, values)
+
+
+def _to_dense(pattern: SparsityPattern, values: Array, transpose: bool = False) -> Array:
+    """:func:`to_dense` of ``A`` or of ``A^T``."""
     n = pattern.n
-    return jnp.zeros((n, n), values.dtype).at[pattern.rows, pattern.cols].add(values)
+    table = _dense_table(pattern)
+    if table is None:
+        rows, cols = (pattern.cols, pattern.rows) if transpose else (pattern.rows, pattern.cols)
+        return jnp.zeros((n, n), values.dtype).at[rows, cols].add(values)
+    padded = jnp.concatenate([values, jnp.zeros((1,), values.dtype)])
+    return padded[table.T if transpose else table]
+
+
+def _dense_table(pattern: SparsityPattern) -> np.ndarray | None:
+    """``(n, n)`` slot of every entry of the dense matrix (``nnz`` where the pattern has none), or None when the
+    pattern is traced or holds repeated entries (then :func:`to_dense` adds them up with a scatter)."""
+    if _is_tracer(pattern.rows) or _is_tracer(pattern.cols):
+        return None
+    rows, cols = np.asarray(pattern.rows), np.asarray(pattern.cols)
+    n, nnz = pattern.n, rows.shape[0]
+    table = np.full((n, n), nnz, dtype=np.int64)
+    table[rows, cols] = np.arange(nnz)
+    if np.count_nonzero(table < nnz) != nnz:
+        return None
+    return table
 
 
 def matvec(pattern: SparsityPattern, values: Float[Array, " nnz"], x: Float[Array, " n"]) -> Float[Array, " n"]:
@@ -320,9 +349,9 @@ class Dense(AbstractLinearSolver):
         if not isinstance(pattern, SparsityPattern):
             raise TypeError(f"Dense.solve needs the state returned by Dense.init, got {type(pattern).__name__}")
         _check_inputs("Dense", pattern, values, rhs, (jnp.float32, jnp.float64))
-        a = to_dense(pattern, values)
-        if transpose:
-            a = a.T
+        # gathered as A^T in row-major order, which is A in the column-major order LAPACK factors: no copy
+        a_t = _to_dense(pattern, values, transpose=True)
+        a = a_t if transpose else a_t.T
         a0 = jax.lax.stop_gradient(a)  # the factorization is never differentiated: custom_linear_solve owns AD
         lu_piv = jax.scipy.linalg.lu_factor(a0)
         rtol = self.singular_rtol
