@@ -25,6 +25,11 @@ uses every core, so unpinned devices gain little). Across processes or hosts, ca
 all processes), with the same batched model built in every process; see ``benchmarks/batch_throughput.py``.
 A batch size that is not a multiple of the device count is padded with copies of the first item, and the
 padding is dropped from the result.
+
+**Chunks.** A batch (or a device's slice) of more than ``chunk_size`` items (default 100) runs as equal
+``vmap``-ped chunks one after the other in the same program, so that a chunk's arrays stay in cache (16 % less
+time per item than one ``vmap`` over 1000 ``bend_45`` solves; ``DEFAULT_CHUNK_SIZE``). ``chunk_size=None`` maps
+all items at once.
 """
 
 from __future__ import annotations
@@ -99,41 +104,83 @@ def failed(result: Any) -> np.ndarray:
     return np.flatnonzero(np.asarray(result.status != RESULTS.successful))
 
 
-def map_model(fn: Callable[[Model], Any], model: Model, *, devices: Sequence[jax.Device] | None = None) -> Any:
+# Items per vmapped chunk (map_model's default chunk_size). Measured (CPU time per item, batch of 1000 bend_45
+# solves, 8 elements, CRF tangent, 2 shared cores, 2026-12-14): one vmap over all 1000 2.83 ms; chunks of 250:
+# 2.50, 125: 2.33, 100: 2.37, 40: 2.35, 20: 2.51 ms. The working set of a Newton pass over 1000 items (element
+# matrices, dense tangents: ~20 MB) does not stay in cache; below ~40 items per chunk the per-operation overhead
+# of the compiled loop (~150 operations per pass, paid once per chunk) shows.
+DEFAULT_CHUNK_SIZE = 100
+
+
+def map_model(
+    fn: Callable[[Model], Any],
+    model: Model,
+    *,
+    devices: Sequence[jax.Device] | None = None,
+    chunk_size: int | None = DEFAULT_CHUNK_SIZE,
+) -> Any:
     """``fn`` applied to every item of a batched model in one compiled program: ``jit(vmap(fn))``, or with
     ``devices`` each device maps its own slice (``shard_map`` over the ``"batch"`` axis).
 
     ``fn`` takes one (unbatched) Model and returns a pytree of arrays; the result has a leading ``B`` axis.
     Compiled programs are cached on ``fn`` (by equality: pass the same function, or an ``equinox.Module``) and
     on the model's topology and shapes.
+
+    ``chunk_size``: a batch (or a device's slice of it) of more than ``chunk_size`` items is mapped in equal
+    chunks of at most that many items, one after the other (``lax.map`` over ``vmap``-ped chunks; the last one
+    padded with copies of the first item, dropped from the result), so that the arrays of one chunk stay in cache
+    (see ``DEFAULT_CHUNK_SIZE``); the items of a chunk also wait only for the slowest of their chunk in the
+    solvers' loops. ``None``: one ``vmap`` over all items. Results agree with unchunked ones to round-off (XLA
+    vectorizes arrays of other widths differently: measured 5e-14 on tip positions of 100).
     """
     size = batch_size(model)
+    if chunk_size is not None and (not isinstance(chunk_size, int) or chunk_size < 1):
+        raise ValueError(f"chunk_size must be a positive integer or None, got {chunk_size!r}")
     arrays, static = eqx.partition(model, eqx.is_array)
     if devices is None:
-        return _vmapped(fn, arrays, static)
+        return _vmapped(fn, arrays, static, chunk_size)
     devices = list(devices)
     pad = (-size) % len(devices)
     if pad:
         arrays = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[:1], pad, axis=0)]), arrays)
     mesh = Mesh(np.asarray(devices), ("batch",))
     arrays = jax.device_put(arrays, NamedSharding(mesh, PartitionSpec("batch")))
-    out = _sharded(fn, arrays, static, mesh)
+    out = _sharded(fn, arrays, static, mesh, chunk_size)
     if pad:
         out = jax.tree.map(lambda a: a[:size], out)
     return out
 
 
-@eqx.filter_jit
-def _vmapped(fn, arrays, static):
-    return jax.vmap(lambda a: fn(eqx.combine(a, static)))(arrays)
-
-
-@eqx.filter_jit
-def _sharded(fn, arrays, static, mesh):
-    spec = PartitionSpec("batch")
+def _map_items(fn, arrays, static, chunk_size):
+    """``vmap(fn)`` over the leading axis of ``arrays``, in chunks of at most ``chunk_size`` items."""
     one = jax.vmap(lambda a: fn(eqx.combine(a, static)))
+    size = jax.tree.leaves(arrays)[0].shape[0]
+    if chunk_size is None or size <= chunk_size:
+        return one(arrays)
+    chunks = -(-size // chunk_size)
+    width = -(-size // chunks)  # equal chunks, the least padding
+    pad = chunks * width - size
+    if pad:
+        arrays = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[:1], pad, axis=0)]), arrays)
+    arrays = jax.tree.map(lambda a: a.reshape(chunks, width, *a.shape[1:]), arrays)
+    out = jax.lax.map(one, arrays)
+    return jax.tree.map(lambda a: a.reshape(chunks * width, *a.shape[2:])[:size], out)
+
+
+@eqx.filter_jit
+def _vmapped(fn, arrays, static, chunk_size):
+    return _map_items(fn, arrays, static, chunk_size)
+
+
+@eqx.filter_jit
+def _sharded(fn, arrays, static, mesh, chunk_size):
+    spec = PartitionSpec("batch")
+
+    def local(a):
+        return _map_items(fn, a, static, chunk_size)
+
     # check_vma=False: equinox's while_loops and scans inside the solvers carry no varying-axis annotations
-    return jax.shard_map(one, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)(arrays)
+    return jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)(arrays)
 
 
 class _Call(eqx.Module):
@@ -147,26 +194,44 @@ class _Call(eqx.Module):
         return self.func(model, *self.args, throw=False, **dict(self.kwargs))
 
 
-def solve_static(model: Model, steps: int = 10, *, devices: Sequence[jax.Device] | None = None, **kwargs):
+def solve_static(
+    model: Model,
+    steps: int = 10,
+    *,
+    devices: Sequence[jax.Device] | None = None,
+    chunk_size: int | None = DEFAULT_CHUNK_SIZE,
+    **kwargs,
+):
     """:func:`corojax.solve_static` for every item of a batched model, in one compiled call.
 
     Takes the keyword arguments of :func:`corojax.solve_static` except ``throw`` (a batch never raises on solver
-    failure: read ``status`` per item, or :func:`failed`). Returns a :class:`~corojax.StaticResult` whose
-    leaves have a leading ``B`` axis.
+    failure: read ``status`` per item, or :func:`failed`), and ``devices``, ``chunk_size`` of :func:`map_model`.
+    Returns a :class:`~corojax.StaticResult` whose leaves have a leading ``B`` axis.
     """
     from .statics import solve_static as single  # noqa: PLC0415
 
     _no_throw(kwargs)
-    return map_model(_Call(single, (steps,), tuple(sorted(kwargs.items()))), model, devices=devices)
+    call = _Call(single, (steps,), tuple(sorted(kwargs.items())))
+    return map_model(call, model, devices=devices, chunk_size=chunk_size)
 
 
-def simulate(model: Model, t_end: float, dt: float, *, devices: Sequence[jax.Device] | None = None, **kwargs):
-    """:func:`corojax.simulate` for every item of a batched model, in one compiled call (``throw`` as in
-    :func:`solve_static`). Returns a :class:`~corojax.Trajectory` whose leaves have a leading ``B`` axis."""
+def simulate(
+    model: Model,
+    t_end: float,
+    dt: float,
+    *,
+    devices: Sequence[jax.Device] | None = None,
+    chunk_size: int | None = DEFAULT_CHUNK_SIZE,
+    **kwargs,
+):
+    """:func:`corojax.simulate` for every item of a batched model, in one compiled call (``throw``, ``devices``
+    and ``chunk_size`` as in :func:`solve_static`). Returns a :class:`~corojax.Trajectory` whose leaves have a
+    leading ``B`` axis."""
     from .dynamics import simulate as single  # noqa: PLC0415
 
     _no_throw(kwargs)
-    return map_model(_Call(single, (t_end, dt), tuple(sorted(kwargs.items()))), model, devices=devices)
+    call = _Call(single, (t_end, dt), tuple(sorted(kwargs.items())))
+    return map_model(call, model, devices=devices, chunk_size=chunk_size)
 
 
 def _no_throw(kwargs):

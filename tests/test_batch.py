@@ -33,6 +33,20 @@ def test_batch_matches_single_solves_and_a_failed_item_spoils_nothing():
         np.testing.assert_allclose(res.x[k, -1], exact[-1], atol=1e-8)
 
 
+def test_chunked_batch_equals_one_vmap_and_isolates_failures():
+    turns = jnp.array([0.25, 4.0, 0.5, 0.3, 0.2])  # item 1 fails (as above)
+    models = jax.vmap(_moment_model)(turns)
+    kwargs = dict(steps=2, max_cutbacks=0, max_iterations=8)
+    whole = cj.batch.solve_static(models, chunk_size=None, **kwargs)
+    chunked = cj.batch.solve_static(models, chunk_size=2, **kwargs)  # 3 chunks of 2, one padding item
+    assert chunked.x.shape == whole.x.shape == (5, 5, 3)
+    np.testing.assert_array_equal(cj.batch.failed(chunked), [1])
+    np.testing.assert_array_equal(chunked.iterations, whole.iterations)
+    np.testing.assert_allclose(chunked.x, whole.x, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="chunk_size"):
+        cj.batch.solve_static(models, chunk_size=0)
+
+
 def test_stack_equals_vmapped_build_and_rejects_another_topology():
     values = [0.25, 0.5]
     stacked = cj.batch.stack([_moment_model(t) for t in values])
