@@ -3,11 +3,19 @@ and the same batch on one process pinned to one core vs two processes pinned to 
 
     python benchmarks/batch_throughput.py                      # B = 1, 10, 100, 1000 and the 1 vs 2 process run
     python benchmarks/batch_throughput.py --sizes 1 10 --scaling-batch 200 --out results.json --plot batch.png
+    python benchmarks/batch_throughput.py --tangent crf autodiff --scaling-batch 0     # both tangents, no scaling
 
 Variants: ``scenes.bend_45(n=8, load=P)`` with P spread over 300..600 (the published load levels), 4 load steps,
-default tangent and solver. Times are medians of ``--repeats`` runs after a first (compiling) call, whose time
-is reported apart as ``first_call_s``. The loop calls ``cj.solve_static`` once per variant on models built
-beforehand (one compiled program reused: only the per-call dispatch and the unbatched run are timed).
+``--tangent`` (default ``crf``: ``cj.CRFTangent()``; ``autodiff``, ``symmetric``) and ``--solver`` (default
+``auto``: the default solver, dense LU for these 48 dofs; ``dense``, ``sparse``), the same settings for the loop
+and the batch. Why CRF by default: the batch amortizes the per-operation cost of the compiled Newton loop, which
+dominates a single solve of 8 elements with the CRF tangent; the exact (``jax.jacfwd``) tangent costs as much per
+element in a batch as alone (about 60 us per element and Newton pass, both ways), so its batch gains little
+(measured in ``benchmarks/results/batch_throughput.json``). Times are medians of ``--repeats`` runs after a first
+(compiling) call, whose time is reported apart as ``first_call_s``; ``*_cpu_s`` are the process CPU times of the
+same runs (all threads; less disturbed than wall times when other jobs share the cores). The loop calls
+``cj.solve_static`` once per variant on models built beforehand (one compiled program reused: only the per-call
+dispatch and the unbatched run are timed). ``--chunk-size`` is passed to ``cj.batch.solve_static``.
 
 Scaling: the batch is split over two processes joined by ``jax.distributed`` (gloo collectives, 127.0.0.1),
 each pinned with ``os.sched_setaffinity`` to its own core, against one process pinned to one core running the
@@ -43,43 +51,70 @@ def build(P):
     return cj.scenes.bend_45(n=8, load=P).build()
 
 
-def timed(fn, repeats: int) -> tuple[float, float]:
+def solver_options(tangent: str, solver: str) -> dict:
+    """The keyword arguments of ``solve_static`` for ``--tangent`` and ``--solver`` (the same for batch and loop)."""
+    import corojax as cj  # noqa: PLC0415
+
+    tangents = {"crf": cj.CRFTangent(), "autodiff": cj.AutodiffTangent(), "symmetric": cj.SymmetricCRFTangent()}
+    solvers = {"auto": None, "dense": cj.Dense(), "sparse": cj.SparseDirect()}
+    options = {"tangent": tangents[tangent]}
+    if solvers[solver] is not None:
+        options["linear_solver"] = solvers[solver]
+    return options
+
+
+def timed(fn, repeats: int) -> tuple[float, float, float]:
+    """First call's wall time, then the median wall time and the median process CPU time of ``repeats`` calls."""
     import jax  # noqa: PLC0415
 
     t0 = time.perf_counter()
     jax.block_until_ready(fn())
     first = time.perf_counter() - t0
-    runs = []
+    runs, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         jax.block_until_ready(fn())
         runs.append(time.perf_counter() - t0)
-    return first, statistics.median(runs)
+        cpu.append(time.process_time() - c0)
+    return first, statistics.median(runs), statistics.median(cpu)
 
 
-def batch_vs_loop(sizes, repeats: int, steps: int) -> list[dict]:
+def batch_vs_loop(sizes, repeats: int, steps: int, tangent: str, solver: str, chunk_size) -> list[dict]:
     import jax  # noqa: PLC0415
     import jax.numpy as jnp  # noqa: PLC0415
+    import numpy as np  # noqa: PLC0415
 
     import corojax as cj  # noqa: PLC0415
 
+    options = solver_options(tangent, solver)
     rows = []
     for size in sizes:
         models = jax.vmap(build)(jnp.asarray(loads(size)))
-        first, batch = timed(lambda: cj.batch.solve_static(models, steps=steps).x, repeats)
+        first, batch, batch_cpu = timed(
+            lambda: cj.batch.solve_static(models, steps=steps, chunk_size=chunk_size, **options).x, repeats
+        )
         singles = [build(float(P)) for P in loads(size)]
-        loop_first, loop = timed(lambda: [cj.solve_static(m, steps=steps).x for m in singles], max(1, repeats // 2))
-        res = cj.batch.solve_static(models, steps=steps)
+        loop_first, loop, loop_cpu = timed(
+            lambda: [cj.solve_static(m, steps=steps, **options).x for m in singles], max(1, repeats // 2)
+        )
+        res = cj.batch.solve_static(models, steps=steps, chunk_size=chunk_size, **options)
+        iterations = np.asarray(res.iterations).sum(axis=1)
         rows.append(
             {
+                "tangent": tangent,
+                "solver": solver,
                 "batch": size,
                 "first_call_s": first,
                 "batch_s": batch,
+                "batch_cpu_s": batch_cpu,
                 "loop_s": loop,
+                "loop_cpu_s": loop_cpu,
                 "loop_first_call_s": loop_first,
                 "solves_per_s_batch": size / batch,
                 "solves_per_s_loop": size / loop,
                 "speedup": loop / batch,
+                "speedup_cpu": loop_cpu / batch_cpu,
+                "newton_iterations_mean": float(iterations.mean()),
                 "failed": int(cj.batch.failed(res).size),
             }
         )
@@ -88,8 +123,9 @@ def batch_vs_loop(sizes, repeats: int, steps: int) -> list[dict]:
 
 
 def worker(argv) -> None:
-    """One process of the scaling run: ``--worker RANK NPROC PORT BATCH STEPS REPEATS``."""
-    rank, nproc, port, size, steps, repeats = (int(a) for a in argv)
+    """One process of the scaling run: ``--worker RANK NPROC PORT BATCH STEPS REPEATS TANGENT SOLVER``."""
+    rank, nproc, port, size, steps, repeats = (int(a) for a in argv[:6])
+    tangent, solver = argv[6:8]
     os.sched_setaffinity(0, {rank % os.cpu_count()})
     import jax  # noqa: PLC0415
 
@@ -101,17 +137,20 @@ def worker(argv) -> None:
     import corojax as cj  # noqa: PLC0415
 
     models = jax.vmap(build)(jnp.asarray(loads(size)))
-    first, run = timed(lambda: cj.batch.solve_static(models, steps=steps, devices=jax.devices()).x, repeats)
-    print(json.dumps({"rank": rank, "first_call_s": first, "run_s": run}), flush=True)
+    options = solver_options(tangent, solver)
+    first, run, cpu = timed(
+        lambda: cj.batch.solve_static(models, steps=steps, devices=jax.devices(), **options).x, repeats
+    )
+    print(json.dumps({"rank": rank, "first_call_s": first, "run_s": run, "cpu_s": cpu}), flush=True)
 
 
-def scaling(size: int, steps: int, repeats: int) -> dict:
-    out = {}
+def scaling(size: int, steps: int, repeats: int, tangent: str, solver: str) -> dict:
+    out = {"tangent": tangent, "solver": solver}
     for nproc in (1, 2):
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
             port = s.getsockname()[1]
-        args = [str(a) for a in (nproc, port, size, steps, repeats)]
+        args = [str(a) for a in (nproc, port, size, steps, repeats, tangent, solver)]
         procs = [
             subprocess.Popen(
                 [sys.executable, __file__, "--worker", str(rank), *args], stdout=subprocess.PIPE, text=True
@@ -133,9 +172,11 @@ def plot(rows, path: str) -> None:
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
     fig, ax = plt.subplots(figsize=(5, 3.5))
-    b = [r["batch"] for r in rows]
-    ax.loglog(b, [r["solves_per_s_batch"] for r in rows], "o-", label="one batched call")
-    ax.loglog(b, [r["solves_per_s_loop"] for r in rows], "s--", label="Python loop of single solves")
+    for tangent in dict.fromkeys(r["tangent"] for r in rows):
+        sub = [r for r in rows if r["tangent"] == tangent]
+        b = [r["batch"] for r in sub]
+        ax.loglog(b, [r["solves_per_s_batch"] for r in sub], "o-", label=f"one batched call ({tangent})")
+        ax.loglog(b, [r["solves_per_s_loop"] for r in sub], "s--", label=f"loop of single solves ({tangent})")
     ax.set_xlabel("variants of bend_45 (8 elements)")
     ax.set_ylabel("solves per second")
     ax.legend()
@@ -152,12 +193,29 @@ def main() -> None:
     parser.add_argument("--scaling-batch", type=int, default=1000, help="0 skips the 1 vs 2 process run")
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--tangent", nargs="+", choices=["crf", "autodiff", "symmetric"], default=["crf"],
+                        help="one or more; the scaling run uses the first")
+    parser.add_argument("--solver", choices=["auto", "dense", "sparse"], default="auto")
+    parser.add_argument("--chunk-size", type=int, default=None,
+                        help="cj.batch.solve_static's chunk_size (default: its default; 0: one vmap)")
     parser.add_argument("--out")
     parser.add_argument("--plot")
     args = parser.parse_args()
-    report = {"benchmark": "batch_throughput", "machine": machine(), "rows": batch_vs_loop(args.sizes, args.repeats, args.steps)}
+    import corojax as cj  # noqa: PLC0415
+
+    chunk_size = cj.batch.DEFAULT_CHUNK_SIZE if args.chunk_size is None else (args.chunk_size or None)
+    rows = []
+    for tangent in args.tangent:
+        rows += batch_vs_loop(args.sizes, args.repeats, args.steps, tangent, args.solver, chunk_size)
+    report = {
+        "benchmark": "batch_throughput",
+        "machine": machine(),
+        "settings": {"steps": args.steps, "repeats": args.repeats, "solver": args.solver, "chunk_size": chunk_size},
+        "rows": rows,
+    }
     if args.scaling_batch:
-        report["scaling"] = scaling(args.scaling_batch, args.steps, args.repeats)
+        report["scaling"] = scaling(args.scaling_batch, args.steps, args.repeats, args.tangent[0], args.solver)
+        report["scaling"]["load_average_after"] = os.getloadavg()
     emit(report, args.out)
     if args.plot:
         plot(report["rows"], args.plot)
