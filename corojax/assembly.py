@@ -10,6 +10,12 @@ moments, ``d(-lam R_i^T m_i)/d(dphi_i) = -lam skew(R_i^T m_i)``.
 
 Solid groups (:class:`~corojax.model.SolidGroup`, one per element type) act on point nodes only: their forces
 and tangents fill the translational dofs; the rest positions are ``model.x0[nodes]``.
+
+``model.kinematics`` (static) picks the element kernels: ``"corotational"`` the CR ones, ``"linear"`` the linear
+(non-corotated) ones of :func:`corojax.elements.beam.linear_internal_force` and
+:meth:`~corojax.elements.solid.AbstractSolid.linear_internal_force`, and the tangent strategies'
+``linear_beam_force_and_tangent`` / ``linear_solid``. Only the chosen kernels are traced. The ``*_one`` functions
+below are that choice for one element, for the integrators' own element loops.
 """
 
 from __future__ import annotations
@@ -26,6 +32,13 @@ from .model import Model
 from .tangents import AbstractTangent
 
 __all__ = [
+    "beam_rest",
+    "beam_force_one",
+    "beam_energy_one",
+    "beam_damping_one",
+    "solid_force_one",
+    "solid_energy_one",
+    "solid_damping_one",
     "beam_forces",
     "solid_forces",
     "tie_forces",
@@ -52,9 +65,69 @@ def _beam_state(model: Model, x: Positions, q: Quaternions):
     return x[conn], q[conn]
 
 
+def _linear(model: Model) -> bool:
+    return model.kinematics == "linear"
+
+
+def beam_rest(model: Model) -> tuple[Float[Array, "e 2 3"], Float[Array, "e 2 4"]]:
+    """Rest positions and rest quaternions of every beam's two nodes, ``((e, 2, 3), (e, 2, 4))`` (what the linear
+    kernels need besides the state; unused, and dropped by XLA, with co-rotational kinematics)."""
+    conn = model.beams.nodes.array
+    return model.x0[conn], model.q0[conn]
+
+
+def beam_force_one(model: Model, x, q, rest, ref, section) -> Float[Array, "12"]:
+    """Internal force (12,) of ONE beam with the model's kinematics: ``x`` (2, 3), ``q`` (2, 4), ``rest`` one row of
+    :func:`beam_rest`, ``ref`` and ``section`` that element's."""
+    if _linear(model):
+        return beam_element.linear_internal_force(x, q, *rest, ref, section)
+    return beam_element.internal_force(x, q, ref, section)
+
+
+def beam_energy_one(model: Model, x, q, rest, ref, section) -> Float[Array, ""]:
+    """Strain energy of ONE beam with the model's kinematics (arguments of :func:`beam_force_one`)."""
+    if _linear(model):
+        return beam_element.linear_strain_energy(x, q, *rest, ref, section)
+    return beam_element.strain_energy(x, q, ref, section)
+
+
+def beam_damping_one(model: Model, x, q, v, w, rest, ref, section, c_K) -> Float[Array, "12"]:
+    """Stiffness-proportional damping force (12,) of ONE beam with the model's kinematics, ``v``, ``w`` (2, 3)
+    world velocities and node-axis angular velocities."""
+    if _linear(model):
+        return beam_element.linear_stiffness_damping_force(v, w, rest[1], ref, section, c_K)
+    return beam_element.stiffness_damping_force(x, q, v, w, ref, section, c_K)
+
+
+def solid_force_one(model: Model, element, x, X0, material) -> Float[Array, " m"]:
+    """Internal force (3n,) of ONE solid element with the model's kinematics."""
+    if _linear(model):
+        return element.linear_internal_force(x, X0, material)
+    return element.internal_force(x, X0, material)
+
+
+def solid_energy_one(model: Model, element, x, X0, material) -> Float[Array, ""]:
+    """Strain energy of ONE solid element with the model's kinematics."""
+    if _linear(model):
+        return element.linear_strain_energy(x, X0, material)
+    return element.strain_energy(x, X0, material)
+
+
+def solid_damping_one(model: Model, element, x, v, X0, material) -> Float[Array, " m"]:
+    """Stiffness-proportional damping per unit coefficient (3n,) of ONE solid element with the model's
+    kinematics: ``K0 v`` (linear) or the co-rotated :meth:`~corojax.elements.solid.AbstractSolid.stiffness_damping_force`."""
+    if _linear(model):
+        return element.stiffness(X0, material) @ v.reshape(-1)
+    return element.stiffness_damping_force(x, v, X0, material)
+
+
 def beam_forces(model: Model, x: Positions, q: Quaternions) -> Float[Array, "e 12"]:
-    """Element internal forces of every beam (eq. 7), ``(e, 12)``."""
+    """Element internal forces of every beam (eq. 7, or the linear force), ``(e, 12)``."""
     xe, qe = _beam_state(model, x, q)
+    if _linear(model):
+        return jax.vmap(beam_element.linear_internal_force)(
+            xe, qe, *beam_rest(model), model.beams.reference, model.beams.section
+        )
     return jax.vmap(beam_element.internal_force)(xe, qe, model.beams.reference, model.beams.section)
 
 
@@ -64,9 +137,13 @@ def _solid_state(model: Model, group, x: Positions):
 
 
 def solid_forces(model: Model, x: Positions) -> tuple[Array, ...]:
-    """Co-rotated internal forces of every solid group, one ``(e, 3n)`` array per group (world axes)."""
+    """Internal forces of every solid group (co-rotated, or ``K0 (x - X0)`` with linear kinematics), one
+    ``(e, 3n)`` array per group (world axes)."""
     return tuple(
-        jax.vmap(g.element.internal_force)(*_solid_state(model, g, x), g.material) for g in model.solids
+        jax.vmap(g.element.linear_internal_force if _linear(model) else g.element.internal_force)(
+            *_solid_state(model, g, x), g.material
+        )
+        for g in model.solids
     )
 
 
@@ -159,7 +236,12 @@ def tangent_values(
     Ke = None
     if model.beams is not None:
         xe, qe = _beam_state(model, x, q)
-        Ke = jax.vmap(tangent.beam)(xe, qe, model.beams.reference, model.beams.section)
+        if _linear(model):
+            Ke = jax.vmap(tangent.linear_beam_force_and_tangent)(
+                xe, qe, *beam_rest(model), model.beams.reference, model.beams.section
+            )[1]
+        else:
+            Ke = jax.vmap(tangent.beam)(xe, qe, model.beams.reference, model.beams.section)
     return _tangent_values(model, x, q, load_factor, Ke, tangent)
 
 
@@ -171,7 +253,12 @@ def residual_and_tangent(
     fe = Ke = None
     if model.beams is not None:
         xe, qe = _beam_state(model, x, q)
-        fe, Ke = jax.vmap(tangent.beam_force_and_tangent)(xe, qe, model.beams.reference, model.beams.section)
+        if _linear(model):
+            fe, Ke = jax.vmap(tangent.linear_beam_force_and_tangent)(
+                xe, qe, *beam_rest(model), model.beams.reference, model.beams.section
+            )
+        else:
+            fe, Ke = jax.vmap(tangent.beam_force_and_tangent)(xe, qe, model.beams.reference, model.beams.section)
     r = _assemble_forces(model, fe, solid_forces(model, x), tie_forces(model, x, q)) - external_force(model, q, load_factor)
     return r[model.dofs.free.array], _tangent_values(model, x, q, load_factor, Ke, tangent)
 
@@ -183,7 +270,8 @@ def _tangent_values(model: Model, x, q, load_factor, Ke, tangent: AbstractTangen
     nnz = d.pattern_rows.array.shape[0]
     values = beam_block_values(model, Ke) if Ke is not None else jnp.zeros((nnz,), x.dtype)
     for g, entries, slots in zip(model.solids, d.solid_entries, d.solid_slots):
-        Ks = jax.vmap(lambda xe, X0e, mat: tangent.solid(g.element, xe, X0e, mat))(*_solid_state(model, g, x), g.material)
+        solid_tangent = tangent.linear_solid if _linear(model) else tangent.solid
+        Ks = jax.vmap(lambda xe, X0e, mat: solid_tangent(g.element, xe, X0e, mat))(*_solid_state(model, g, x), g.material)
         values = values + jax.ops.segment_sum(Ks.reshape(-1)[entries.array], jnp.asarray(slots.array), num_segments=nnz)
     if model.ties is not None:  # the exact closed-form tangent whatever the strategy (a 9 x 9 per link)
         Kt = jax.vmap(tie_element.tangent)(*_tie_state(model, x, q))

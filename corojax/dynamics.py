@@ -453,13 +453,16 @@ class _Physics(eqx.Module):
         if _may_be_nonzero(self.damping.stiffness):
             if model.beams is not None:
                 xe, qe, ve, we = _beam_state(model, x, q, v, w)
-                fe = jax.vmap(beam_element.stiffness_damping_force, in_axes=(0, 0, 0, 0, 0, 0, None))(
-                    xe, qe, ve, we, model.beams.reference, model.beams.section, self.damping.stiffness
-                )
+                fe = jax.vmap(
+                    lambda *a: assembly.beam_damping_one(model, *a), in_axes=(0, 0, 0, 0, 0, 0, 0, None)
+                )(xe, qe, ve, we, assembly.beam_rest(model), model.beams.reference, model.beams.section,
+                  self.damping.stiffness)
                 f = f + _scatter_elements(model, fe)
             for g in model.solids:
                 conn = g.nodes.array
-                fs = jax.vmap(g.element.stiffness_damping_force)(x[conn], v[conn], model.x0[conn], g.material)
+                fs = jax.vmap(lambda *a, el=g.element: assembly.solid_damping_one(model, el, *a))(
+                    x[conn], v[conn], model.x0[conn], g.material
+                )
                 f = f + _scatter_solid(model, g, self.damping.stiffness * fs)
         return f
 
@@ -468,10 +471,14 @@ def _strain_energy(model, x, q):
     U = jnp.zeros((), x.dtype)
     if model.beams is not None:
         xe, qe = _beam_state(model, x, q)
-        U = U + jnp.sum(jax.vmap(beam_element.strain_energy)(xe, qe, model.beams.reference, model.beams.section))
+        U = U + jnp.sum(jax.vmap(lambda *a: assembly.beam_energy_one(model, *a))(
+            xe, qe, assembly.beam_rest(model), model.beams.reference, model.beams.section
+        ))
     for g in model.solids:
         conn = g.nodes.array
-        U = U + jnp.sum(jax.vmap(g.element.strain_energy)(x[conn], model.x0[conn], g.material))
+        U = U + jnp.sum(jax.vmap(lambda *a, el=g.element: assembly.solid_energy_one(model, el, *a))(
+            x[conn], model.x0[conn], g.material
+        ))
     return U + assembly.tie_energy(model, x, q)
 
 
@@ -778,7 +785,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             xe, qe, me = x[conn], q[conn], mask[conn]
             ove = None if ov is None else jax.tree.map(lambda arr: arr[conn], ov)
 
-            def elem_part(du, s, xi, qi, mk, ovk, ref, sec):
+            def elem_part(du, s, xi, qi, mk, ovk, rest, ref, sec):
                 xx, qq = _apply(xi, qi, du.reshape(2, 6))
                 v, w, a, al = _newmark(s, xx, qq, h, beta, gamma, mk, ovk)
                 f = jnp.zeros((12,), dtype)
@@ -789,14 +796,14 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
                     if physics.damping is not None and _may_be_nonzero(physics.damping.mass):
                         f = f + (1.0 + alpha) * physics.damping.mass * physics.element_momentum_one(xx, qq, v, w, ref, sec)
                 if physics.damping is not None and _may_be_nonzero(physics.damping.stiffness):
-                    f = f + (1.0 + alpha) * beam_element.stiffness_damping_force(
-                        xx, qq, v, w, ref, sec, physics.damping.stiffness
+                    f = f + (1.0 + alpha) * assembly.beam_damping_one(
+                        model, xx, qq, v, w, rest, ref, sec, physics.damping.stiffness
                     )
                 return f
 
             zero12 = jnp.zeros((12,), dtype)
             Ke = jax.vmap(lambda *args: jax.jacfwd(elem_part)(zero12, *args))(
-                se, xe, qe, me, ove, model.beams.reference, model.beams.section
+                se, xe, qe, me, ove, assembly.beam_rest(model), model.beams.reference, model.beams.section
             )
             values = values + assembly.beam_block_values(model, Ke)
         return values + solid_dynamic_values(start, x, q, h, ov)
@@ -823,7 +830,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
                     if c_M_solid:
                         f = f + (1.0 + alpha) * physics.damping.mass * (Mk @ v.reshape(-1))
                 if c_K_solid:
-                    f = f + (1.0 + alpha) * physics.damping.stiffness * el.stiffness_damping_force(xx, v, X0, mat)
+                    f = f + (1.0 + alpha) * physics.damping.stiffness * assembly.solid_damping_one(model, el, xx, v, X0, mat)
                 return f
 
             args = (jax.tree.map(lambda arr: arr[conn], start), x[conn], q[conn], mask[conn],
@@ -1127,6 +1134,7 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
     if elements:
         conn = model.beams.nodes.array
         ref, sec = model.beams.reference, model.beams.section
+        rest_e = assembly.beam_rest(model)
 
     def node_rows(x0, q0, x1, q1, m, J, F, Mw, s, h):
         """One node: its rigid-body inertia and the applied loads (world force ``F``, world moment ``Mw`` at load
@@ -1135,7 +1143,7 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
         force = lambda xm, qm: jnp.concatenate([F, rot.quat_rotate(rot.quat_conj(qm[0]), s * Mw)])[None]  # noqa: E731
         return tuple(r[0] for r in _midpoint_rows(kinetic, force, x0[None], q0[None], x1[None], q1[None], h))
 
-    def element_rows(x0, q0, x1, q1, r, sc, h):
+    def element_rows(x0, q0, x1, q1, r, sc, rest, h):
         """One beam: internal forces and, for mass models with an element term, its kinetic energy."""
         if physics.mass.has_element_term:
             M = physics.mass.element_mass(r, sc)
@@ -1145,11 +1153,13 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
                 return 0.5 * u @ M @ u
 
             def force(xm, qm):
-                f = beam_element.gravity_force(xm, qm, r, sc, model.gravity) - beam_element.internal_force(xm, qm, r, sc)
+                f = beam_element.gravity_force(xm, qm, r, sc, model.gravity) - assembly.beam_force_one(
+                    model, xm, qm, rest, r, sc
+                )
                 return f.reshape(2, 6)
         else:
             kinetic = lambda *_: jnp.zeros((), dtype)  # noqa: E731
-            force = lambda xm, qm: -beam_element.internal_force(xm, qm, r, sc).reshape(2, 6)  # noqa: E731
+            force = lambda xm, qm: -assembly.beam_force_one(model, xm, qm, rest, r, sc).reshape(2, 6)  # noqa: E731
         return _midpoint_rows(kinetic, force, x0, q0, x1, q1, h)
 
     solid_M = physics.solid_masses(model)
@@ -1158,7 +1168,7 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
         """One solid element: its rows ``(3n,)`` for steps n and n+1 and its impulse (constant mass, so
         ``-/+ M v_m``, plus ``h / 2`` times the forces at the midpoint; lumped masses are in the node rows)."""
         mv = jnp.zeros((x0.size,), dtype) if Mk is None else Mk @ ((x1 - x0).reshape(-1) / h)
-        impulse = -h * el.internal_force(0.5 * (x0 + x1), X0, mat)
+        impulse = -h * assembly.solid_force_one(model, el, 0.5 * (x0 + x1), X0, mat)
         return -mv + 0.5 * impulse, mv + 0.5 * impulse, impulse
 
     def solid_args(g, Mk, start, x):
@@ -1192,8 +1202,8 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
         r0, r1, wf = jax.vmap(node_rows, in_axes=(0,) * 8 + (None, None))(*args, h)
         scale = jnp.linalg.norm(wf)
         if elements:
-            e0, e1, ef = jax.vmap(element_rows, in_axes=(0,) * 6 + (None,))(
-                start.x[conn], start.q[conn], x[conn], q[conn], ref, sec, h
+            e0, e1, ef = jax.vmap(element_rows, in_axes=(0,) * 7 + (None,))(
+                start.x[conn], start.q[conn], x[conn], q[conn], ref, sec, rest_e, h
             )
             r0, r1 = r0 + _scatter_elements(model, e0), r1 + _scatter_elements(model, e1)
             scale = jnp.maximum(scale, jnp.linalg.norm(ef))
@@ -1223,11 +1233,11 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
         values = jnp.zeros((nnz,), dtype).at[d.node_slots.array].add(Kn.reshape(-1)[d.node_entries.array])
         if elements:
 
-            def elem_jac(x0, q0, x1, q1, r, sc):
-                f = lambda du: element_rows(x0, q0, *_apply(x1, q1, du.reshape(2, 6)), r, sc, h)[0].reshape(-1)  # noqa: E731
+            def elem_jac(x0, q0, x1, q1, r, sc, rest):
+                f = lambda du: element_rows(x0, q0, *_apply(x1, q1, du.reshape(2, 6)), r, sc, rest, h)[0].reshape(-1)  # noqa: E731
                 return jax.jacfwd(f)(jnp.zeros((12,), dtype))
 
-            Ke = jax.vmap(elem_jac)(start.x[conn], start.q[conn], x[conn], q[conn], ref, sec)
+            Ke = jax.vmap(elem_jac)(start.x[conn], start.q[conn], x[conn], q[conn], ref, sec, rest_e)
             values = values + jax.ops.segment_sum(
                 Ke.reshape(-1)[d.beam_entries.array], jnp.asarray(d.beam_slots.array), num_segments=nnz
             )

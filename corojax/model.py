@@ -18,9 +18,10 @@ from .elements.solid import AbstractSolid
 from .linalg import SparsityPattern
 from .sections import BeamSection, Material
 
-__all__ = ["StaticArray", "BeamGroup", "SolidGroup", "TieGroup", "DofMap", "Model", "DOF_NAMES"]
+__all__ = ["StaticArray", "BeamGroup", "SolidGroup", "TieGroup", "DofMap", "Model", "DOF_NAMES", "KINEMATICS"]
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+KINEMATICS = ("corotational", "linear")  # Scene.build(kinematics=...)
 
 
 class StaticArray:
@@ -180,6 +181,10 @@ class Model(eqx.Module):
     - ``ties``: :class:`TieGroup` or ``None`` (``Scene.tie``: point nodes tied rigidly to rotational nodes).
     - ``dofs``: :class:`DofMap` (static numbering, eliminated supports, sparsity pattern).
     - ``length_scale``: characteristic length (diagonal of the bounding box), used by tolerances.
+    - ``kinematics``: static, ``"corotational"`` (default) or ``"linear"`` (``Scene.build(kinematics=...)``): the
+      internal forces, their tangents, the stiffness damping and the strain energy of the beams and solids. Linear:
+      ``K_global delta`` of :func:`corojax.elements.beam.linear_internal_force` and ``K0 (x - X0)``, exact for
+      small rotations; the mass models and the weight are the same for both.
     """
 
     x0: Float[Array, "nodes 3"]
@@ -196,6 +201,7 @@ class Model(eqx.Module):
     length_scale: Float[Array, ""]
     solids: tuple[SolidGroup, ...] = ()
     ties: TieGroup | None = None
+    kinematics: str = eqx.field(static=True, default="corotational")
 
     @property
     def n_nodes(self) -> int:

@@ -21,7 +21,7 @@ from .elements.hexa import Hexa8, Hexa20
 from .elements.solid import AbstractSolid
 from .elements.tetra import Tetra4, Tetra10
 from .linalg import SparsityPattern
-from .model import DOF_NAMES, BeamGroup, DofMap, Model, SolidGroup, StaticArray, TieGroup
+from .model import DOF_NAMES, KINEMATICS, BeamGroup, DofMap, Model, SolidGroup, StaticArray, TieGroup
 from .sections import BeamSection, Material
 
 __all__ = ["Scene"]
@@ -512,8 +512,15 @@ class Scene:
         return TieGroup(nodes=StaticArray(nodes), offset=offset, stiffness=jnp.concatenate(stiff).astype(dtype))
 
     # ------------------------------------------------------------------ build
-    def build(self, dtype=None) -> Model:
-        """Validate and freeze the scene into a :class:`~corojax.model.Model` (float64 unless ``dtype``)."""
+    def build(self, dtype=None, kinematics: str = "corotational") -> Model:
+        """Validate and freeze the scene into a :class:`~corojax.model.Model` (float64 unless ``dtype``).
+
+        ``kinematics``: ``"corotational"`` (default; large rotations) or ``"linear"``: linear (non-corotated)
+        elements, exact for small rotations and cheaper per evaluation, not objective (a rigid rotation by ``a``
+        creates forces of order ``a^2``); see ``docs/guide/statics.md``.
+        """
+        if kinematics not in KINEMATICS:
+            raise ValueError(f"kinematics must be one of {', '.join(map(repr, KINEMATICS))}, got {kinematics!r}")
         dtype = jnp.dtype(jnp.float64 if dtype is None else dtype)
         if not jnp.issubdtype(dtype, jnp.floating):
             raise ValueError(f"dtype must be a floating type, got {dtype}")
@@ -558,6 +565,7 @@ class Scene:
             length_scale=length_scale,
             solids=solids,
             ties=ties,
+            kinematics=kinematics,
         )
 
     def _input_dtypes(self):

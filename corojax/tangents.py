@@ -10,6 +10,11 @@ tangent ``R K0 R^T`` for solids (symmetric, omits ``dR/dx``), :class:`AutodiffTa
 of the solid's co-rotated force (equal to the hand-derived
 :meth:`~corojax.elements.solid.AbstractSolid.consistent_tangent` to round-off: ``tests/_solid_checks.py`` per
 element, ``tests/test_solid_scene.py`` on a twisted block).
+
+With linear kinematics (``Scene.build(kinematics="linear")``) the solvers call ``linear_beam_force_and_tangent``
+and ``linear_solid`` instead: :class:`CRFTangent` gives the exact hand-derived tangent of the linear beam force,
+:class:`SymmetricCRFTangent` (and the default of :class:`AbstractTangent`) its constant symmetric rest stiffness,
+:class:`AutodiffTangent` ``jax.jacfwd``; for solids the tangent is the constant ``K0`` (autodiff: ``jacfwd``).
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from __future__ import annotations
 import abc
 
 import equinox as eqx
+import jax
 from jaxtyping import Array, Float
 
 from .elements import beam
@@ -52,6 +58,26 @@ class AbstractTangent(eqx.Module):
         share the force's work."""
         return beam.internal_force(x, q, ref, section), self.beam(x, q, ref, section)
 
+    def linear_beam_force_and_tangent(
+        self,
+        x: Float[Array, "2 3"],
+        q: Float[Array, "2 4"],
+        x0: Float[Array, "2 3"],
+        q0: Float[Array, "2 4"],
+        ref: beam.BeamReference,
+        section: BeamSection,
+    ) -> tuple[Float[Array, "12"], Float[Array, "12 12"]]:
+        """Linear kinematics (``Scene.build(kinematics="linear")``): the force of
+        :func:`~corojax.elements.beam.linear_internal_force` (12,) and a tangent (12, 12). This default: the constant
+        symmetric ``K_global`` (:func:`~corojax.elements.beam.linear_stiffness`); ``x0``, ``q0`` the rest nodes."""
+        return beam.linear_force_and_tangent(x, q, x0, q0, ref, section, exact=False)
+
+    def linear_solid(
+        self, element: AbstractSolid, x: Float[Array, "n 3"], X0: Float[Array, "n 3"], material: Material
+    ) -> Float[Array, "3*n 3*n"]:
+        """Linear kinematics: tangent of ``K0 (x - X0)``, the constant rest stiffness ``K0`` (3n, 3n)."""
+        return element.stiffness(X0, material)
+
 
 class CRFTangent(AbstractTangent):
     """Hand-derived consistent CRF tangent of eq. (9), ``K_GM - K_GR - K_GP`` (+ ``K_GH`` if ``geometric_H``).
@@ -72,6 +98,11 @@ class CRFTangent(AbstractTangent):
 
     def beam_force_and_tangent(self, x, q, ref, section):
         return beam.crf_force_and_tangent(x, q, ref, section, geometric_H=self.geometric_H)
+
+    def linear_beam_force_and_tangent(self, x, q, x0, q0, ref, section):
+        """Linear kinematics: the exact hand-derived tangent ``K_global B`` (``exact=True`` of
+        :func:`~corojax.elements.beam.linear_force_and_tangent`; non-symmetric away from rest)."""
+        return beam.linear_force_and_tangent(x, q, x0, q0, ref, section, exact=True)
 
 
 class SymmetricCRFTangent(AbstractTangent):
@@ -104,3 +135,12 @@ class AutodiffTangent(AbstractTangent):
 
     def beam_force_and_tangent(self, x, q, ref, section):
         return beam.autodiff_force_and_tangent(x, q, ref, section)
+
+    def linear_beam_force_and_tangent(self, x, q, x0, q0, ref, section):
+        """Linear kinematics: ``jax.jacfwd`` of the linear force."""
+        return beam.linear_autodiff_force_and_tangent(x, q, x0, q0, ref, section)
+
+    def linear_solid(self, element, x, X0, material):
+        """Linear kinematics: ``jax.jacfwd`` of ``K0 (x - X0)`` (equal to ``K0`` to round-off)."""
+        n = element.n_nodes
+        return jax.jacfwd(element.linear_internal_force)(x, X0, material).reshape(3 * n, 3 * n)

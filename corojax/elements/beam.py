@@ -57,6 +57,13 @@ __all__ = [
     "autodiff_tangent",
     "autodiff_force_and_tangent",
     "energy_gradient",
+    "rest_rotations",
+    "linear_stiffness",
+    "linear_internal_force",
+    "linear_strain_energy",
+    "linear_force_and_tangent",
+    "linear_autodiff_force_and_tangent",
+    "linear_stiffness_damping_force",
     "consistent_mass",
     "lumped_mass",
     "velocity_blocks",
@@ -639,6 +646,127 @@ def energy_gradient(x: Positions, q: Quaternions, ref: BeamReference, section: B
         return strain_energy(*apply_increment(x, q, du), ref, section)
 
     return jax.grad(energy)(jnp.zeros(12, dtype=x.dtype))
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# linear (non-corotated) kinematics: ``Scene.build(kinematics="linear")``
+
+
+def rest_rotations(q: Quaternions, q0: Quaternions) -> Float[Array, "2 3"]:
+    """Rotation vectors of the nodes from their rest orientations, ``theta_i = log(q_i0^* q_i)`` (2, 3), in the
+    node's REST axes (so ``q_i = q_i0 exp(theta_i)``, the convention of :func:`apply_increment`), the shortest
+    ones (``|theta_i| <= pi``) [rad]."""
+    return jax.vmap(lambda qi, qi0: rot.quat_log(rot.quat_mul(rot.quat_conj(qi0), qi)))(q, q0)
+
+
+def _linear_modes(q0: Quaternions, ref: BeamReference, section: BeamSection):
+    """``(U (6, 12), c (6,))`` with ``K_global = U^T diag(c) U``: ``U = W T0``, ``W``, ``c`` of :func:`_modes` and
+    ``T0 = blockdiag(R_E0^T, R_offA^T, R_E0^T, R_offB^T)`` taking ``(dx_A, theta_A, dx_B, theta_B)`` (world
+    translations, rotations in the node rest axes) to element rest axes; ``R_E0 = R(q_A0 q_offA)``,
+    ``R_offi = R(q_offset[i])``."""
+    W, c = _modes(ref, section)
+    off = jax.vmap(rot.quat_to_matrix)(ref.q_offset)
+    R_e0 = rot.quat_to_matrix(rot.quat_mul(q0[0], ref.q_offset[0]))
+    # (W T0)[:, block k] = W[:, block k] R_k^T
+    blocks = jnp.stack([R_e0, off[0], R_e0, off[1]])
+    U = jnp.einsum("rkj,kij->rki", W.reshape(6, 4, 3), blocks).reshape(6, 12)
+    return U, c
+
+
+def linear_stiffness(q0: Quaternions, ref: BeamReference, section: BeamSection) -> Matrix12:
+    """Constant stiffness of the linear element, ``K_global = T0^T K_local T0`` (12, 12), in the dofs of the CR
+    element ``(dx_A, dphi_A, dx_B, dphi_B)`` (world translations, node-frame rotations) at the rest state, where it
+    equals the CR tangent. ``q0`` (2, 4) rest node quaternions; ``K_local`` = :func:`local_stiffness`, ``T0`` the
+    rest rotations of :func:`_linear_modes`."""
+    U, c = _linear_modes(q0, ref, section)
+    return U.T @ (c[:, None] * U)
+
+
+def _linear_displacement(x: Positions, q: Quaternions, x0: Positions, q0: Quaternions) -> Vector12:
+    """``delta = (x_A - x_A0, theta_A, x_B - x_B0, theta_B)`` (12,) with ``theta_i`` of :func:`rest_rotations`."""
+    theta = rest_rotations(q, q0)
+    u = x - x0
+    return jnp.concatenate([u[0], theta[0], u[1], theta[1]])
+
+
+def linear_internal_force(
+    x: Positions, q: Quaternions, x0: Positions, q0: Quaternions, ref: BeamReference, section: BeamSection
+) -> Vector12:
+    """Internal force of the linear (small-rotation) element, ``K_global delta`` (12,): world forces and moments
+    in the node rest axes, element dof order.
+
+    ``delta`` = (displacements from the rest positions ``x0`` (2, 3), rotation vectors from the rest quaternions
+    ``q0`` (2, 4), :func:`rest_rotations`); ``K_global`` = :func:`linear_stiffness`. Exact Euler-Bernoulli theory
+    for small rotations; a rigid rotation by an angle ``a`` is not force-free (the chord rotates by ``sin a``, the
+    nodes by ``a``): its force is of order ``a^2``. Equal to the CR :func:`internal_force` to first order at rest.
+    """
+    U, c = _linear_modes(q0, ref, section)
+    return (c * (U @ _linear_displacement(x, q, x0, q0))) @ U
+
+
+def linear_strain_energy(
+    x: Positions, q: Quaternions, x0: Positions, q0: Quaternions, ref: BeamReference, section: BeamSection
+) -> Float[Array, ""]:
+    """Strain energy of the linear element, ``0.5 delta^T K_global delta`` (scalar)."""
+    U, c = _linear_modes(q0, ref, section)
+    strain = U @ _linear_displacement(x, q, x0, q0)
+    return 0.5 * jnp.sum(c * strain * strain)
+
+
+def linear_force_and_tangent(
+    x: Positions,
+    q: Quaternions,
+    x0: Positions,
+    q0: Quaternions,
+    ref: BeamReference,
+    section: BeamSection,
+    exact: bool = True,
+) -> tuple[Vector12, Matrix12]:
+    """Force of :func:`linear_internal_force` (12,) and its tangent in ``(dx, dphi)`` (12, 12).
+
+    ``exact=True``: ``d f / d(dx, dphi) = K_global B`` with ``B = blockdiag(I, Lambda(theta_A)^T, I,
+    Lambda(theta_B)^T)``, the derivative of the rotation vectors with respect to node-frame (right) increments,
+    ``log(exp(theta) exp(dphi)) = theta + Lambda(theta)^T dphi + O(dphi^2)`` (:func:`corojax.rotations.Lambda`):
+    non-symmetric away from rest, equal to ``jax.jacfwd`` of the force. ``exact=False``: the constant symmetric
+    ``K_global`` (:func:`linear_stiffness`; a modified Newton whose contraction rate is of order ``|theta| / 2``).
+    Both are ``K_global`` at rest.
+    """
+    U, c = _linear_modes(q0, ref, section)
+    theta = rest_rotations(q, q0)
+    u = x - x0
+    stress = c * (U @ jnp.concatenate([u[0], theta[0], u[1], theta[1]]))
+    f = stress @ U
+    if exact:
+        lam = jax.vmap(rot.Lambda)(theta)
+        blocks = U.reshape(6, 4, 3)
+        right = jnp.stack([blocks[:, 0], blocks[:, 1] @ lam[0].T, blocks[:, 2], blocks[:, 3] @ lam[1].T], axis=1)
+        return f, U.T @ (c[:, None] * right.reshape(6, 12))
+    return f, U.T @ (c[:, None] * U)
+
+
+def linear_autodiff_force_and_tangent(
+    x: Positions, q: Quaternions, x0: Positions, q0: Quaternions, ref: BeamReference, section: BeamSection
+) -> tuple[Vector12, Matrix12]:
+    """Force of :func:`linear_internal_force` (12,) and its ``jax.jacfwd`` in the increments ``(dx, dphi)`` at zero
+    (12, 12)."""
+
+    def force(du):
+        f = linear_internal_force(*apply_increment(x, q, du), x0, q0, ref, section)
+        return f, f
+
+    K, f = jax.jacfwd(force, has_aux=True)(jnp.zeros(12, dtype=x.dtype))
+    return f, K
+
+
+def linear_stiffness_damping_force(
+    v: Float[Array, "2 3"], w: Float[Array, "2 3"], q0: Quaternions, ref: BeamReference, section: BeamSection, c_K
+) -> Vector12:
+    """Stiffness-proportional Rayleigh damping of the linear element, ``c_K K_global r`` (12,) with
+    ``r = (v_A, w_A, v_B, w_B)`` (world velocities, node-axis angular velocities): the linear counterpart of
+    :func:`stiffness_damping_force` (equal to it at rest; dissipated power ``c_K r^T K_global r >= 0``)."""
+    U, c = _linear_modes(q0, ref, section)
+    rates = jnp.concatenate([v[0], w[0], v[1], w[1]])
+    return c_K * ((c * (U @ rates)) @ U)
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -350,6 +350,22 @@ class AbstractSolid(eqx.Module):
         return R @ eps @ R.T, R @ sigma @ R.T
 
     # ------------------------------------------------------------------------------------------------------------
+    # linear (non-corotated) kinematics: ``Scene.build(kinematics="linear")``
+
+    def linear_internal_force(self, x: Nodes, X0: Nodes, material: Material) -> NodeVector:
+        """Internal force of linear elasticity, ``f = K0 (x - X0)`` (3n,), global axes [force]: no rotation
+        extraction. Its tangent is the constant :meth:`stiffness`; a rigid rotation by ``a`` is not force-free
+        (order ``a^2``)."""
+        self._check(x, X0)
+        return self._local_force(x - X0, X0, material).reshape(-1)
+
+    def linear_strain_energy(self, x: Nodes, X0: Nodes, material: Material) -> Scalar:
+        """Strain energy of linear elasticity ``0.5 (x - X0)^T K0 (x - X0)`` [force * length]."""
+        self._check(x, X0)
+        _, wdet, eps, sigma = self._local_stress(x - X0, X0, material)
+        return 0.5 * jnp.einsum("g,gij,gij->", wdet, sigma, eps)
+
+    # ------------------------------------------------------------------------------------------------------------
     # tangents
 
     def _warp(self, R, K4):
