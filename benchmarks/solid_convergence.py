@@ -38,12 +38,12 @@ def tip_load() -> float:
     return 1e-5 * LENGTH * 3.0 * E * WIDTH**4 / 12.0 / LENGTH**3
 
 
-def run_case(cell: str, n: int, repeats: int) -> dict:
+def run_case(cell: str, n: int, repeats: int, kinematics: str = "corotational") -> dict:
     P = tip_load()
     t0 = time.perf_counter()
     sc, tip, share = cj.scenes.solid_cantilever(n, cell=cell, length=LENGTH, width=WIDTH, force=(0.0, 0.0, -P),
                                                 material=cj.Material(E=E, nu=NU))
-    model = sc.build()
+    model = sc.build(kinematics=kinematics)
     t_build = time.perf_counter() - t0
     t0 = time.perf_counter()
     res = cj.solve_static(model, steps=1)

@@ -4,9 +4,11 @@ time apart from compilation.
 Problems (``problem`` of each record):
 
 - ``bend_45``: ``cj.scenes.bend_45`` (tip load 600). Default: 8 elements, ``AutodiffTangent``, 4 load steps,
-  ``tol = 1e-8`` (``increment_tol = 1e-6``), float64. Knobs: ``elements`` 4 / 8 / 16 / 32, ``tangent``,
-  ``steps`` 1 / 2 / 4 / 8 / 16, ``tol`` 1e-4 ... 1e-10 (``increment_tol = 100 tol``, the default ratio),
-  ``dtype``. Error: ``|tip - tip_ref| / |tip_ref - tip_0|`` (relative to the tip's travel), reference 64 elements,
+  ``tol = 1e-8`` (``increment_tol = 1e-6``), float64, co-rotational kinematics. Knobs: ``elements`` 4 / 8 / 16 /
+  32, ``tangent``, ``steps`` 1 / 2 / 4 / 8 / 16, ``tol`` 1e-4 ... 1e-10 (``increment_tol = 100 tol``, the default
+  ratio), ``dtype``, ``kinematics`` corotational / linear (``Scene.build(kinematics=...)``), at the full load
+  (large rotations) and at 1 % of it (``problem`` ``bend_45_small``, its own 64-element CR reference; only the
+  kinematics rows), where the linear model is accurate to O(load). Error: ``|tip - tip_ref| / |tip_ref - tip_0|`` (relative to the tip's travel), reference 64 elements,
   float64, ``tol = 1e-12``; ``solver_error``: the same against the 8-element solve at ``tol = 1e-10`` (what the
   solver settings cost, without the mesh's error).
 - ``pendulum``: ``cj.scenes.flexible_pendulum(n=4)`` released horizontal, 0.5 s, 25 saved rows. Knobs: HHT
@@ -16,8 +18,9 @@ Problems (``problem`` of each record):
   ``rtol = 1e-10`` with the row's mass model (``error_vs_consistent``: against the consistent-mass reference, which
   adds the mass models' difference to the lumped rows).
 - ``solid_block``: the 10:1:1 cantilever block of ``benchmarks/solid_convergence.py`` (linear regime), each element
-  type at ``n`` = 1, 2 (``10 n x n x n`` cells). Error: ``|w - w_ref| / w_ref`` of the face-mean tip deflection,
-  reference Hexa20 at ``n = 3``; ``ratio_timoshenko`` as in that benchmark.
+  type at ``n`` = 1, 2 (``10 n x n x n`` cells), and Hexa8 / Hexa20 with linear kinematics (knob ``"Hexa8,
+  linear"``, ...; field ``kinematics``). Error: ``|w - w_ref| / w_ref`` of the face-mean tip deflection, reference
+  Hexa20 at ``n = 3`` (co-rotational); ``ratio_timoshenko`` as in that benchmark.
 
 Each record: ``problem``, ``knob``, ``setting``, ``error`` (``None`` when the solve failed), ``wall_s`` (median of
 ``--repeats`` calls after the first), ``first_call_s`` (trace + compile + run where the program is new: every
@@ -26,7 +29,11 @@ the Tsit5 rows reuse the reference's), ``iterations`` (Newton) and/or ``steps`` 
 ``RESULTS`` name), ``default`` (the default setting, repeated in every knob of its problem).
 
     python benchmarks/speed_accuracy.py [--quick] [--repeats 5] [--only bend_45 pendulum solid_block]
-        [--out FILE] [--plot FILE.png]
+        [--knobs kinematics ...] [--out FILE] [--plot FILE.png]
+
+``--knobs`` runs only the named knobs of ``bend_45`` (with the default row) and, for ``kinematics``, only the
+kinematics rows of ``solid_block`` (``pendulum`` has no such knob: it is skipped); the references are always
+computed.
 
 ``--quick`` runs a reduced set (two values per knob, lighter references). ``--plot`` draws one panel per problem
 with ``corojax.plot.pareto``. Prints machine-tagged JSON (and writes it to ``--out``).
@@ -86,27 +93,35 @@ def log(record: dict) -> None:
 # statics: the 45-degree bend
 
 
-def bend_solve(n: int, tangent: str, steps: int, tol: float | None, dtype: str, repeats: int):
-    model = cj.scenes.bend_45(n=n).build(dtype=DTYPES[dtype])
+def bend_solve(n: int, tangent: str, steps: int, tol: float | None, dtype: str, repeats: int,
+               kinematics: str = "corotational", load: float = 600.0):
+    model = cj.scenes.bend_45(n=n, load=load).build(dtype=DTYPES[dtype], kinematics=kinematics)
     kw = dict(steps=steps, tangent=TANGENTS[tangent], tol=tol, increment_tol=None if tol is None else 100.0 * tol,
               throw=False)
     res, first, run = timed(lambda: cj.solve_static(model, **kw), repeats)
     return model, res, first, run
 
 
-def bend(args) -> tuple[list[dict], dict]:
+def bend(args, load_factor: float = 1.0) -> tuple[list[dict], dict]:
     quick = args.quick
-    default = dict(elements=8, tangent="autodiff", steps=4, tol=1e-8, dtype="float64")
+    problem = "bend_45" if load_factor == 1.0 else "bend_45_small"
+    load = 600.0 * load_factor
+    default = dict(elements=8, tangent="autodiff", steps=4, tol=1e-8, dtype="float64", kinematics="corotational")
     knobs = {
         "elements": [4, 8] if quick else [4, 8, 16, 32],
         "tangent": ["autodiff", "crf"] if quick else ["autodiff", "crf", "symmetric"],
         "steps": [2, 4] if quick else [1, 2, 4, 8, 16],
         "tol": [1e-4, 1e-8] if quick else [1e-4, 1e-6, 1e-8, 1e-10],
         "dtype": ["float64", "float32"],
+        "kinematics": ["corotational", "linear"],
     }
+    if load_factor != 1.0:  # the small-load variant: only the kinematics rows
+        knobs = {"kinematics": knobs["kinematics"]}
+    if args.knobs:
+        knobs = {k: v for k, v in knobs.items() if k in args.knobs}
     n_ref = 32 if quick else 64
     t0 = time.perf_counter()
-    ref_model, ref, _, _ = bend_solve(n_ref, "autodiff", 8, 1e-12, "float64", 0)
+    ref_model, ref, _, _ = bend_solve(n_ref, "autodiff", 8, 1e-12, "float64", 0, load=load)
     ref_s = time.perf_counter() - t0
     tip_ref = np.asarray(ref.x[-1], dtype=np.float64)
     travel = float(np.linalg.norm(tip_ref - np.asarray(ref_model.x0[-1])))
@@ -119,13 +134,13 @@ def bend(args) -> tuple[list[dict], dict]:
             key = tuple(s.values())
             if key not in cache:
                 _, res, first, run = bend_solve(s["elements"], s["tangent"], s["steps"], s["tol"], s["dtype"],
-                                                args.repeats)
+                                                args.repeats, s["kinematics"], load)
                 cache[key] = (res, first, run)
             res, first, run = cache[key]
             tip = np.asarray(res.x[-1], dtype=np.float64)
             ok = bool(res.success)
             records.append({
-                "problem": "bend_45", "knob": knob, "setting": value,
+                "problem": problem, "knob": knob, "setting": value,
                 "error": float(np.linalg.norm(tip - tip_ref)) / travel if ok else None,
                 "wall_s": round(run, 5), "first_call_s": round(first, 3),
                 "iterations": int(np.asarray(res.iterations).sum()), "status": status_name(res),
@@ -133,21 +148,31 @@ def bend(args) -> tuple[list[dict], dict]:
             })
             log(records[-1])
     # the solver's own share of the error, at 8 elements: against the 8-element solve at the tightest tol
-    tight = next((r for r in records if r["knob"] == "tol" and r["setting"] == min(knobs["tol"])), None)
+    tight = next((r for r in records if r["knob"] == "tol" and r["setting"] == min(knobs.get("tol", [0.0]))), None)
     for r in records:
         s = r.pop("_setting")
         r["solver_error"] = (float(np.linalg.norm(np.asarray(r["tip"]) - np.asarray(tight["tip"]))) / travel
                              if r["error"] is not None and s["elements"] == 8 and tight is not None else None)
-    published = np.asarray(cj.scenes.BEND_45_REFERENCE[600.0])
     info = {
         "default": default,
+        "load": load,
+        "knobs_run": list(knobs),
         "reference": {"elements": n_ref, "steps": 8, "tol": 1e-12, "increment_tol": 1e-10, "dtype": "float64",
-                      "tip": [float(v) for v in tip_ref], "tip_travel": travel, "solve_s": round(ref_s, 3),
-                      "distance_to_published_tip_rel": float(np.linalg.norm(tip_ref - published)) / travel},
+                      "kinematics": "corotational", "tip": [float(v) for v in tip_ref], "tip_travel": travel,
+                      "solve_s": round(ref_s, 3)},
         "error": "|tip - tip_ref| / |tip_ref - tip_0|",
-        "solver_error": f"|tip - tip(8 elements, tol {min(knobs['tol']):g})| / |tip_ref - tip_0| (8-element rows)",
+        "solver_error": (f"|tip - tip(8 elements, tol {min(knobs['tol']):g})| / |tip_ref - tip_0| (8-element rows)"
+                         if "tol" in knobs else None),
     }
+    if load in cj.scenes.BEND_45_REFERENCE:
+        published = np.asarray(cj.scenes.BEND_45_REFERENCE[load])
+        info["reference"]["distance_to_published_tip_rel"] = float(np.linalg.norm(tip_ref - published)) / travel
     return records, info
+
+
+def bend_small(args) -> tuple[list[dict], dict]:
+    """``bend_45`` at 1 % of its load (tip rotation ~0.01 rad): the kinematics knob where linear is accurate."""
+    return bend(args, load_factor=1e-2)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -219,12 +244,17 @@ def solid_block(args) -> tuple[list[dict], dict]:
     levels = [1] if quick else [1, 2]
     n_ref = 2 if quick else 3
     ref = solid_convergence.run_case("hexahedron20", n_ref, 1)
+    cases = [(name, cell, "corotational") for name, cell in cells.items()]
+    linear_cells = {"Hexa8": "hexahedron", "Hexa20": "hexahedron20"}
+    cases += [(f"{name}, linear", cell, "linear") for name, cell in linear_cells.items()]
+    if args.knobs and "kinematics" in args.knobs:  # only the kinematics comparison
+        cases = [c for c in cases if c[1] in linear_cells.values()]
     records = []
-    for name, cell in cells.items():
+    for name, cell, kinematics in cases:
         for n in levels:
-            row = solid_convergence.run_case(cell, n, args.repeats)
+            row = solid_convergence.run_case(cell, n, args.repeats, kinematics)
             records.append({
-                "problem": "solid_block", "knob": name, "setting": f"n={n}",
+                "problem": "solid_block", "knob": name, "setting": f"n={n}", "kinematics": kinematics,
                 "error": abs(row["tip_deflection"] - ref["tip_deflection"]) / ref["tip_deflection"],
                 "wall_s": round(row["run_s"], 5), "first_call_s": round(row["first_call_s"], 3),
                 "iterations": row["iterations"], "status": "successful", "default": False,
@@ -242,13 +272,15 @@ def solid_block(args) -> tuple[list[dict], dict]:
     return records, info
 
 
-PROBLEMS = {"bend_45": bend, "pendulum": pendulum, "solid_block": solid_block}
+PROBLEMS = {"bend_45": bend, "bend_45_small": bend_small, "pendulum": pendulum, "solid_block": solid_block}
 PANELS = {  # problem -> (y key, title, y label) of each panel
     "bend_45": [
         ("error", "45-degree bend: tip error vs 64 elements\n(default: 8 elements, autodiff, 4 steps, tol 1e-8, float64)",
          "tip error / tip travel"),
         ("solver_error", "45-degree bend: the solver's share (8 elements)", "tip error vs 8 elements at tol 1e-10 / travel"),
     ],
+    "bend_45_small": [("error", "45-degree bend at 1 % load: linear vs co-rotational (8 elements)",
+                       "tip error / tip travel")],
     "pendulum": [("error", "flexible pendulum, 4 elements, 0.5 s",
                   "max tip error / L (vs Tsit5 rtol 1e-10, same mass)")],
     "solid_block": [("error", "solid block 10:1:1 (setting: 10n x n x n cells)",
@@ -285,17 +317,21 @@ def main():
     parser.add_argument("--repeats", type=int, default=5, help="timed calls after the first (dynamics: at most 2)")
     parser.add_argument("--only", nargs="+", choices=sorted(PROBLEMS), default=list(PROBLEMS))
     parser.add_argument("--hht-alpha", type=float, default=0.0)
+    parser.add_argument("--knobs", nargs="+", default=None,
+                        help="only these bend_45 knobs (and, for kinematics, the solid_block kinematics rows)")
     parser.add_argument("--out", default=None, help="write the JSON here too")
     parser.add_argument("--plot", default=None, help="write the Pareto plots here (needs matplotlib)")
     args = parser.parse_args()
     t0 = time.perf_counter()
     records, problems = [], {}
     for name in args.only:
+        if args.knobs and name == "pendulum":
+            continue
         rows, info = PROBLEMS[name](args)
         records += rows
         problems[name] = info
     report = {"benchmark": "speed_accuracy", **machine(diffrax=diffrax.__version__), "quick": args.quick,
-              "repeats": args.repeats, "total_s": round(time.perf_counter() - t0, 1), "problems": problems,
+              "repeats": args.repeats, "knobs": args.knobs, "total_s": round(time.perf_counter() - t0, 1), "problems": problems,
               "records": records}
     emit(report, args.out)
     if args.plot:

@@ -155,21 +155,38 @@ def test_gradient_and_vmap_of_linear_tip_deflection_wrt_E():
 # dynamics
 
 
-def test_small_free_vibration_linear_matches_cr():
-    """The first bending mode of a cantilever released with amplitude 1e-4 L: linear and CR trajectories agree to
-    a small fraction of the amplitude, and their difference grows faster than the amplitude (geometric terms)."""
+def _tip_history(kinematics, amplitude, periods=1.0, rows=40):
+    """Tip deflection (rows + 1,) of a 4-element cantilever released in its first bending mode (lumped mass, HHT
+    alpha = 0, 40 steps per closed-form period) and the closed-form period."""
     omega = cj.scenes.CANTILEVER_BETA_L[0] ** 2 * np.sqrt(2.1e11 * 0.02 * 0.01**3 / 12.0 / (7800.0 * 2e-4))
-    period = 2.0 * np.pi / omega
-    dt = period / 40.0
+    dt = 2.0 * np.pi / omega / rows
+    model = cj.scenes.cantilever_free_vibration(n=4, amplitude=amplitude).build(kinematics=kinematics)
+    traj = cj.simulate(model, periods * rows * dt, dt, mass=cj.LumpedMass())
+    assert bool(traj.success)
+    return np.asarray(traj.t), np.asarray(traj.x[:, -1, 1]), model
+
+
+def test_small_free_vibration_linear():
+    """``simulate`` with a linear model: the first bending mode swings with the given amplitude at the period of
+    the model's own first mode (``cj.modes``, the same for both kinematics), within HHT's period error."""
+    amp = 1e-4
+    t, y, model = _tip_history("linear", amp, periods=2.0)
+    assert 0.9 * amp < np.abs(y).max() < 1.1 * amp
+    omega = float(cj.modes(model, 1, mass=cj.LumpedMass()).omega[0])
+    k = np.nonzero(np.sign(y[1:]) != np.sign(y[:-1]))[0]  # sine-like start: a zero crossing every half period
+    crossings = t[k] - y[k] * (t[k + 1] - t[k]) / (y[k + 1] - y[k])  # linear interpolation
+    period = 2.0 * float(np.mean(np.diff(crossings)))
+    # the trapezoidal rule lengthens the period by (omega dt)^2 / 12 = 0.2 %
+    np.testing.assert_allclose(period, 2.0 * np.pi / omega, rtol=5e-3)
+
+
+@pytest.mark.slow
+def test_small_free_vibration_linear_matches_cr():
+    """Linear and CR trajectories agree to a small fraction of the amplitude at 1e-4 L; their difference grows faster
+    than the amplitude (the geometric terms). Two HHT programs (~45 s of compile on 2 loaded cores)."""
     diffs = []
     for amp in (1e-4, 1e-2):
-        sc = cj.scenes.cantilever_free_vibration(n=4, amplitude=amp)
-        tips = {}
-        for kin in ("linear", "corotational"):
-            traj = cj.simulate(sc.build(kinematics=kin), 40 * dt, dt)
-            assert bool(traj.success)
-            tips[kin] = np.asarray(traj.x[:, -1, 1])
-        assert 0.5 * amp < np.abs(tips["linear"]).max() < 1.5 * amp  # it swings with the given amplitude
+        tips = {kin: _tip_history(kin, amp)[1] for kin in ("linear", "corotational")}
         diffs.append(np.abs(tips["linear"] - tips["corotational"]).max() / amp)
     assert diffs[0] < 1e-5
     assert diffs[1] > 100.0 * diffs[0]
@@ -192,9 +209,10 @@ def test_linear_solid_patch_and_tangent():
     H = jnp.asarray([[1e-3, 2e-4, -1e-4], [2e-4, -5e-4, 3e-4], [-1e-4, 3e-4, 4e-4]])
     X = lin.x0
     x = X + X @ H.T
+    force = jax.jit(assembly.internal_force)
     with mock.patch.object(solid, "polar_rotation", _raise):
-        f = np.asarray(assembly.internal_force(lin, x, lin.q0).reshape(-1, 6)[:, :3])
-    f_cr = np.asarray(assembly.internal_force(cr, x, cr.q0).reshape(-1, 6)[:, :3])
+        f = np.asarray(force(lin, x, lin.q0).reshape(-1, 6)[:, :3])
+    f_cr = np.asarray(force(cr, x, cr.q0).reshape(-1, 6)[:, :3])
     lam, mu = float(mat.lame_lambda), float(mat.lame_mu)
     sigma = lam * float(jnp.trace(H)) * np.eye(3) + 2.0 * mu * np.asarray(H)
     P = np.asarray(X)
@@ -203,11 +221,13 @@ def test_linear_solid_patch_and_tangent():
     face = np.abs(P[:, 0] - 1.0) < 1e-12
     np.testing.assert_allclose(f[face].sum(axis=0), sigma[:, 0] * 1.0, rtol=1e-12, atol=1e-12 * np.abs(sigma).max())
     np.testing.assert_allclose(f, f_cr, rtol=0, atol=1e-11 * np.abs(f).max())
-    el, K0 = Hexa8(), Hexa8().stiffness(X[:8], mat)
-    Kj = cj.AutodiffTangent().linear_solid(el, X[:8] + 0.1, X[:8], mat)
+    X8 = jnp.asarray(meshes.box(1.0, 1.0, 1.0, 1, 1, 1, cell="hexahedron").points) @ (jnp.eye(3) + 0.2 * H / 1e-3).T
+    K0, Kj = jax.jit(lambda X8: (Hexa8().stiffness(X8, mat),
+                                 cj.AutodiffTangent().linear_solid(Hexa8(), X8 + 0.1, X8, mat)))(X8)
     np.testing.assert_allclose(Kj, K0, rtol=0, atol=1e-12 * float(jnp.abs(K0).max()))
     # Tetra4: a small rigid rotation
     X4 = jnp.asarray([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    sizes = [float(jnp.linalg.norm(Tetra4().linear_internal_force(X4 @ rot.rotvec_to_matrix(jnp.asarray([a, -a, 0.5 * a])).T,
-                                                                  X4, mat))) for a in (1e-2, 5e-3)]
+    rotated = jax.jit(lambda a: Tetra4().linear_internal_force(X4 @ rot.rotvec_to_matrix(a * jnp.asarray([1.0, -1.0, 0.5])).T,
+                                                                 X4, mat))
+    sizes = [float(jnp.linalg.norm(rotated(jnp.asarray(a)))) for a in (1e-2, 5e-3)]
     np.testing.assert_allclose(sizes[0] / sizes[1], 4.0, rtol=1e-2)

@@ -28,6 +28,11 @@ axial components are non-zero, ``-+(L - L0)/2``), ``theta_i = log(q_F^* q_i q_of
 ``H = blockdiag(I, Lambda(theta_A), I, Lambda(theta_B))`` (eq. 3) and
 ``R_alpha = blockdiag(R_F, R_A^T R_F, R_F, R_B^T R_F)`` (eq. 6). ``P^T`` makes the nodal forces exactly
 self-equilibrated (zero resultant force and moment) at any state.
+
+**Linear kinematics** (``Scene.build(kinematics="linear")``, :func:`linear_internal_force`): no floating frame;
+``f = K_global delta`` with ``delta = (x_A - x_A0, theta_A, x_B - x_B0, theta_B)``, ``theta_i = log(q_i0^* q_i)``
+in the node's rest axes, and the constant ``K_global = T0^T K_local T0`` (the CR tangent at rest). Exact for small
+rotations, not objective: a rigid rotation by ``a`` creates forces of order ``a^2``.
 """
 
 from __future__ import annotations
