@@ -94,7 +94,6 @@ def test_bad_kinematics_raises():
     sc = cj.scenes.cantilever_tip_load(n=2)
     with pytest.raises(ValueError, match="'corotational', 'linear'"):
         sc.build(kinematics="corotated")
-    assert sc.build().kinematics == "corotational"
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -113,6 +112,7 @@ def test_cantilever_linear_is_closed_form_and_cr_differs_at_second_order():
     elements are exact for end loads); the CR solve differs by a relative O(P^2)."""
     sc = cj.scenes.cantilever_tip_load(n=4)  # length 10, delta = 1e-4 L at scale 1
     lin, cr = sc.build(kinematics="linear"), sc.build()
+    assert (lin.kinematics, cr.kinematics) == ("linear", "corotational")
     sec = lin.beams.section
     w1 = float(lin.force[-1, 2]) * 10.0**3 / (3.0 * float(sec.E[0] * sec.Iy[0]))
     # compile only what is used: the linear program traces no co-rotational kernel
@@ -128,7 +128,7 @@ def test_cantilever_linear_is_closed_form_and_cr_differs_at_second_order():
     rel = []
     for scale in (30.0, 60.0):
         w_lin = float(_tip(lin, jnp.asarray(scale), cj.CRFTangent())[0])
-        w_cr = float(_tip(cr, jnp.asarray(scale), cj.AutodiffTangent())[0])
+        w_cr = float(_tip(cr, jnp.asarray(scale), cj.CRFTangent())[0])
         rel.append(abs(w_cr - w_lin) / abs(w_lin))
     assert 1e-7 < rel[0] < 1e-4
     np.testing.assert_allclose(rel[1] / rel[0], 4.0, rtol=2e-2)  # doubling P quadruples the relative difference
