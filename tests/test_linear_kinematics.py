@@ -139,16 +139,20 @@ def test_gradient_and_vmap_of_linear_tip_deflection_wrt_E():
     against the closed form ``d/dE (P L^3 / 3 E I) = -P L^3 / (3 E^2 I)``."""
     L, P, b = 2.0, 50.0, 0.1
 
-    def tip(E):
+    def build(E):
         sec = cj.BeamSection.rectangle(E=E, nu=0.3, width=b, height=b)
-        model = cj.scenes.cantilever_tip_load(n=2, length=L, load=P, section=sec).build(kinematics="linear")
-        return cj.solve_static(model, steps=1, throw=False).x[-1, 2]
+        return cj.scenes.cantilever_tip_load(n=2, length=L, load=P, section=sec).build(kinematics="linear")
+
+    def tip(E):
+        return cj.solve_static(build(E), steps=1, throw=False).x[-1, 2]
 
     E = jnp.asarray([1.0e8, 3.0e8])
     I = b**4 / 12.0
     w, g = jax.jit(jax.vmap(jax.value_and_grad(tip)))(E)
     np.testing.assert_allclose(w, -P * L**3 / (3.0 * E * I), rtol=1e-10)
     np.testing.assert_allclose(g, P * L**3 / (3.0 * E**2 * I), rtol=1e-8)
+    # a batched model (cj.batch) keeps the static kinematics; cj.batch.solve_static is vmap of the same solve
+    assert jax.vmap(build)(E).kinematics == "linear"
 
 
 # ---------------------------------------------------------------------------------------------------------------
