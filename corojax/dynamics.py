@@ -44,8 +44,8 @@ of Simo and Wong)::
 Newton iterates on the state ``(x_{n+1}, q_{n+1})`` with increments ``(dx, dphi)``; ``Theta`` is recovered exactly
 as ``log(q_n^* q_{n+1})`` (no sequence of exponentials, unlike Chrono) and the effective tangent is exact: the
 stiffness part from the tangent strategy, the inertia and damping parts by ``jax.jacfwd`` through the Newmark
-relations. The predictor assumes constant acceleration. On Newton failure the step is halved (at most
-``max_cutbacks`` times), then grows back by doubling after each success; output times stay on the ``dt`` grid.
+relations. The predictor assumes constant acceleration. On Newton failure the step is halved (down to
+``dt / 2^max_cutbacks``), then grows back by doubling after each success; output times stay on the ``dt`` grid.
 The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node frames of step ``n + 1``.
 
 **Derivatives.** With ``HHT(adjoint=CheckpointAdjoint())`` (fixed steps, checkpointed scans) every step is
@@ -635,7 +635,7 @@ class HHT(AbstractIntegrator):
       inertia, internal and external force norms of the iterate) or the increment is at round-off, AND the
       scaled increment is ``<= increment_tol`` (translations over the model length, rotations in radians). A
       float32 model uses at least ``1e3 eps`` and ``1e2 eps`` (its round-off floor).
-    - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: step halvings allowed per step.
+    - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: the step may be halved down to ``dt / 2^max_cutbacks``.
     - ``adjoint``: ``None`` (default): adaptive steps with cut-backs, as before (forward mode differentiates
       through the Newton iterations); :class:`~corojax.CheckpointAdjoint`: fixed steps of ``dt`` (no cut-backs) in
       checkpointed scans, each step differentiated implicitly (:mod:`corojax.adjoint`, never through Newton), in
@@ -948,13 +948,15 @@ def _march(newton, bookkeeping, start: _NodeData, aux0, dt, n_save: int, save_ev
 
     ``newton(state, aux, h, t1) -> (state, aux, iterations, status)`` takes one step of ``h`` to ``t1`` (``aux``: what
     the integrator carries besides the state, e.g. HHT's forces of step n); ``bookkeeping(book, s0, s1, h, t0, t1)``
-    accumulates ``(W_ext, W_damp)`` over an accepted step. On failure the step is halved (at most ``max_cutbacks``
-    times per step), then grows back by doubling after each success; output times stay on the ``dt`` grid.
+    accumulates ``(W_ext, W_damp)`` over an accepted step. On failure the step is halved (down to ``dt /
+    2^max_cutbacks``: a failure there ends the run), then grows back by doubling after each success; output times
+    stay on the ``dt`` grid.
     ``meter`` is told the fraction of the horizon done after each saved row.
     Returns the stacked rows ``(states, books, t, reached, iterations, cutbacks, statuses)``.
     """
     dtype = start.x.dtype
     horizon = n_save * save_every * dt
+    smallest = dt * 0.5**max_cutbacks * (1.0 - 1e-9)
 
     def advance(carry, _):
         """Advance by ``dt`` with sub-steps (halving on failure, doubling back after success)."""
@@ -979,7 +981,7 @@ def _march(newton, bookkeeping, start: _NodeData, aux0, dt, n_save: int, save_ev
             t = jnp.where(good, t + h_try, t)
             h = jnp.where(good, jnp.minimum(2.0 * h, dt), 0.5 * h)
             ncut = ncut + jnp.where(good, 0, 1)
-            ok = good | (ncut <= max_cutbacks)
+            ok = good | (h >= smallest)  # steps of at least dt / 2^max_cutbacks
             return state, g_n, book, t, h, ok, iters + it, ncut, status
 
         init = (state, g_n, book, t, h, alive, jnp.asarray(0), jnp.asarray(0), RESULTS.successful)
@@ -1072,7 +1074,7 @@ class Midpoint(AbstractIntegrator):
     - ``tol``, ``increment_tol``: Newton converges when ``|r| <= tol * scale`` (``scale`` the largest momentum or
       impulse norm of the step) or the increment is at round-off, AND the scaled increment is ``<= increment_tol``.
       Momenta are conserved to about ``tol`` per step.
-    - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: step halvings allowed per step.
+    - ``max_iterations``: Newton iterations per attempt; ``max_cutbacks``: the step may be halved down to ``dt / 2^max_cutbacks``.
     """
 
     tol: float = 1e-12

@@ -29,7 +29,7 @@ class RESULTS(eqx.Enumeration):
 
     successful = ""
     newton_failed = (
-        "Newton-Raphson did not converge, even after cutting the load increment back the maximum number of times. "
+        "Newton-Raphson did not converge, even with the load increment cut back to its smallest (max_cutbacks). "
         "Try more load steps, a larger max_iterations, or arc_length if the load passes a limit point."
     )
     singular_tangent = (
@@ -44,7 +44,7 @@ class RESULTS(eqx.Enumeration):
         "under jit/vmap/grad), so Scene.build() could not refuse them: check the values passed to the Scene."
     )
     step_failed = (
-        "A time step did not converge, even after halving it the maximum number of times (max_cutbacks). Try a "
+        "A time step did not converge, even halved down to its smallest (dt / 2^max_cutbacks). Try a "
         "smaller dt, numerical damping (HHT alpha < 0), or more Newton iterations (max_iterations)."
     )
     max_steps_reached = (
@@ -103,7 +103,8 @@ class StaticResult(_Outcome):
     - ``load_factor``: its load factor (1.0 when successful).
     - ``converged`` ``(steps,)``: whether each requested load level was reached.
     - ``iterations`` ``(steps,)``: Newton iterations spent on each level (all sub-steps together).
-    - ``cutbacks`` ``(steps,)``: load-increment halvings on each level.
+    - ``cutbacks`` ``(steps,)``: load-increment halvings on each level (all of them; ``max_cutbacks`` limits
+      the depth below the nominal increment, not this count).
     - ``residual_norms`` ``(steps, max_iterations + 1)``: ``|r|`` before each Newton iteration of the last
       sub-step of each level, then after the last one (NaN-padded).
     - ``status``: a ``RESULTS`` item; ``message`` gives its text.
@@ -263,6 +264,7 @@ def _solve_static(
     solver_state = linear_solver.init(model.dofs.pattern())
     force_scale = _force_scale(model)
     nominal = 1.0 / steps
+    smallest = nominal * 0.5**max_cutbacks * (1.0 - 1e-9)
 
     def level(carry, target):
         x, q, lam, dlam, ok = carry
@@ -282,7 +284,8 @@ def _solve_static(
             lam = jnp.where(good, lam_try, lam)
             dlam = jnp.where(good, jnp.minimum(2.0 * dlam, nominal), 0.5 * dlam)
             ncut = ncut + jnp.where(good, 0, 1)
-            ok = good | (ncut <= max_cutbacks)
+            # the increment is a power-of-two fraction of the nominal one; it may not fall below 2^-max_cutbacks of it
+            ok = good | (dlam >= smallest)
             return x, q, lam, dlam, ncut, ok, iters + it, status, hist
 
         hist0 = jnp.full((max_iterations + 1,), jnp.nan, dtype)
@@ -344,7 +347,9 @@ def solve_static(
     **Arguments:**
     - ``model``: a built :class:`~corojax.model.Model`.
     - ``steps``: number of equal load levels ``k / steps``; each is reached by Newton-Raphson, cutting the
-      increment in half on failure (at most ``max_cutbacks`` times per level) and growing it back after success.
+      increment in half on failure and doubling it back (up to ``1 / steps``) after success; the solve fails when
+      an increment of ``1 / (steps 2^max_cutbacks)``, the smallest allowed, fails (``max_cutbacks`` halvings below
+      the nominal increment; the number of halvings on the way is not limited).
     - ``tangent``: :class:`~corojax.AutodiffTangent` (default: exact, quadratic convergence),
       :class:`~corojax.CRFTangent` or :class:`~corojax.SymmetricCRFTangent`.
     - ``linear_solver``: default :func:`corojax.linalg.default_solver` (dense for small, sparse direct above).

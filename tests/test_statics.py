@@ -117,6 +117,9 @@ def test_failure_is_reported_and_raised_with_state():
     # one Newton iteration per attempt cannot converge (a mechanism is refused before the solve: test_validation)
     res = cj.solve_static(model, steps=2, throw=False, max_iterations=1, max_cutbacks=2)
     assert not bool(res.success)
+    # increments 1/2, 1/4 and 1/8 (the smallest: 1 / (steps 2^max_cutbacks)) tried on level 1, level 2 never
+    np.testing.assert_array_equal(res.cutbacks, [3, 0])
+    np.testing.assert_array_equal(res.converged, [False, False])
     assert res.message
     assert bool(jnp.all(jnp.isfinite(res.x))) and bool(jnp.all(jnp.isfinite(res.q)))
     with pytest.raises(cj.SolverError) as info:

@@ -240,7 +240,7 @@ def test_hht_step_below_the_minimum_is_a_status_with_the_last_state():
     model = sc.build()
     hht = cj.HHT(alpha=-0.1, max_iterations=1, max_cutbacks=1)
     traj = cj.simulate(model, t_end=0.02, dt=0.01, integrator=hht, mass=cj.LumpedMass(), throw=False)
-    assert traj.status == cj.RESULTS.step_failed and "halving it the maximum number of times" in traj.message
+    assert traj.status == cj.RESULTS.step_failed and "halved down to its smallest" in traj.message
     assert not bool(traj.converged[-1])
     for leaf in (traj.x, traj.q, traj.v, traj.w, traj.energy):
         assert bool(jnp.all(jnp.isfinite(leaf)))
