@@ -42,29 +42,15 @@ _LONG_FIRST = (
 #   test_prescribed_hub_spin_up_stretches_the_beam, test_diffrax.py::test_rates_match_initial_acceleration[consistent],
 #   test_dynamics.py::test_time_response_matches_modes (2026-12-14: room for the HHT gradient tests)
 #   test_gradients_dynamics.py::test_stiffness_damping_gradient_matches_central_differences (c_K; ~4 min compile)
+#   2026-12-14 (eighth session, CI time): test_gradients_dynamics.py::test_forward_matches_central_differences and
+#   ::test_forward_equals_reverse (the jacfwd fixture; reverse mode vs central differences stays), test_dynamics.py::
+#   test_free_beam_under_gravity_starts_in_free_fall[consistent] (consistent weight: the Lagrange test stays),
+#   ::test_large_rotations_many_turns_stay_stable, test_dynamics_hht.py::test_hht_order_two, test_diffrax.py::
+#   test_hht_and_tsit5_agree_on_the_pendulum, test_solid_dynamics.py::test_free_solids_fall_with_g, test_cli.py::
+#   test_simulate_pendulum_json_and_plot; test_linear_kinematics.py: the linear vs CR vibration comparison
 
 
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: k for k, name in enumerate(_LONG_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: file order kept otherwise
 
-
-# One persistent compilation cache per test run, shared by the xdist workers of that run (PYTEST_XDIST_TESTRUNUID is
-# the same in all of them): many files compile the same programs (bend_45 solves, the canonical dynamics scenes), and
-# a program one worker compiled is then loaded by the other, or by a later test of the same worker that jits a new
-# wrapper of the same computation. The cache is content-addressed (computation, shapes, dtypes, JAX version, flags),
-# so a hit is the program a compile would give. COROJAX_TEST_COMPILATION_CACHE=0 turns it off (e.g. to time compiles).
-def _enable_run_compilation_cache():
-    if os.environ.get("COROJAX_TEST_COMPILATION_CACHE", "1") == "0":
-        return
-    import tempfile
-
-    run = os.environ.get("PYTEST_XDIST_TESTRUNUID") or f"pid{os.getpid()}"
-    directory = os.path.join(tempfile.gettempdir(), f"corojax-pytest-jax-cache-{run}")
-    os.makedirs(directory, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", directory)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
-
-
-_enable_run_compilation_cache()

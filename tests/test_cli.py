@@ -45,6 +45,7 @@ def test_list_and_bad_input(capsys):
         cli.main(["frobnicate"])
 
 
+@pytest.mark.slow
 def test_simulate_pendulum_json_and_plot(tmp_path, capsys):
     png = tmp_path / "pendulum.png"
     # lumped mass: this checks the command's plumbing; its program compiles ~4x faster than the consistent one

@@ -84,6 +84,7 @@ def test_rates_match_initial_acceleration(model, mass):
     assert float(power[1]) > 0.0  # damping dissipates
 
 
+@pytest.mark.slow
 def test_hht_and_tsit5_agree_on_the_pendulum(model, tsit5_swing):
     """HHT alpha = 0 with a small step and Tsit5 at rtol 1e-9 give the same tip trajectory to 1e-4 L."""
     hht = cj.simulate(model, 1.0, 5e-4, integrator=cj.HHT(alpha=0.0), save_every=20)

@@ -258,6 +258,7 @@ def test_free_beam_momentum():
     assert p_axial < 1e-10 and l_axial < 1e-10
 
 
+@pytest.mark.slow
 def test_large_rotations_many_turns_stay_stable():
     """Spun about its axis (16 rad/s) and transversally (5 rad/s) for 10,000 steps: ~40 transverse and ~130 axial
     turns; quaternions stay unit to 1e-12 and the energy stays bounded."""
@@ -276,7 +277,11 @@ def test_large_rotations_many_turns_stay_stable():
 # damping, loads, initial state
 
 
-@pytest.mark.parametrize("mass", [cj.ConsistentMass(), cj.LumpedMass()], ids=["consistent", "lumped"])
+@pytest.mark.parametrize(
+    "mass",
+    [pytest.param(cj.ConsistentMass(), marks=pytest.mark.slow), cj.LumpedMass()],  # consistent weight: Lagrange test
+    ids=["consistent", "lumped"],
+)
 def test_free_beam_under_gravity_starts_in_free_fall(mass):
     """A free, unstrained beam (inclined, node frames not aligned with it, a point mass) released from rest falls
     with a = g at every node and no angular acceleration: the weight comes from the mass model (for the consistent

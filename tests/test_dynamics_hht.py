@@ -54,6 +54,7 @@ def test_pendulum_energy(alpha):
         assert E[-1] < E[0]
 
 
+@pytest.mark.slow
 def test_hht_order_two():
     """Tip error of a soft pendulum at t = 0.2 s against a run with 16x smaller steps: log-log slope ~2 over four
     step sizes, for alpha = 0 and -0.1 (lumped mass; see the module docstring of corojax.dynamics for the

@@ -74,17 +74,24 @@ def test_reverse_matches_central_differences(reverse):
     np.testing.assert_allclose(grads[0], fd, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_forward_matches_central_differences(forward, reverse):
     _, fd, fd_energy = reverse
     np.testing.assert_allclose(forward[0], fd, rtol=1e-6)
     np.testing.assert_allclose(forward[1], fd_energy, rtol=1e-6, atol=1e-9 * np.abs(fd_energy).max())
 
 
-def test_forward_equals_reverse_and_vmap_items(forward, reverse):
+@pytest.mark.slow
+def test_forward_equals_reverse(forward, reverse):
     """jacfwd (unbatched) equals the reverse-mode gradient of the vmapped march."""
     grads, _, _ = reverse
     np.testing.assert_allclose(grads[0], forward[0], rtol=1e-9)
-    # every batch item is the gradient at its own point: neighbours differ from the centre by O(step)
+
+
+def test_vmapped_reverse_gradients_are_per_item(reverse):
+    """Every item of the vmapped value_and_grad is the gradient at its own point: neighbours differ from the centre
+    by O(step)."""
+    grads, _, _ = reverse
     assert np.all(np.abs(grads[1:] - grads[0]) < 1e-2 * np.abs(grads[0]))
     assert not np.allclose(grads[1], grads[0], rtol=1e-12, atol=0.0)
 

@@ -25,6 +25,7 @@ def _blocks_scene():
     return sc
 
 
+@pytest.mark.slow
 def test_free_solids_fall_with_g():
     """The weight of each mass model is its M g (consistent: the body-force loads, negative at the corners of
     Tetra10 / Hexa20; lumped: m_a g), so unsupported solids released from rest fall with a = g at every node."""
