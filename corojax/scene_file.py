@@ -464,6 +464,15 @@ def _concrete(v: Any, what: str) -> np.ndarray:
         raise ValueError(f"to_toml: {what} is a traced value; scene files hold concrete numbers") from None
 
 
+def _index_of(items: list, obj) -> int:
+    """Index of ``obj`` in ``items`` by identity, appended first if absent (one table per distinct object)."""
+    for k, item in enumerate(items):
+        if item is obj:
+            return k
+    items.append(obj)
+    return len(items) - 1
+
+
 def dumps(scene, analysis: dict | None = None) -> str:
     """The TOML text of ``scene`` (exact state: explicit nodes, connectivity blocks, raw section constants)."""
     lines: list[str] = []
@@ -473,15 +482,7 @@ def dumps(scene, analysis: dict | None = None) -> str:
     if scene._gravity:
         lines.append(f"gravity = {_value(sum(_concrete(g, 'gravity') for g in scene._gravity))}")
     sections: list[BeamSection] = []
-    blocks = []
-    for conn, sec, up in scene._beam_blocks:
-        for k, s in enumerate(sections):
-            if s is sec:
-                break
-        else:
-            k = len(sections)
-            sections.append(sec)
-        blocks.append((conn, k, up))
+    blocks = [(conn, _index_of(sections, sec), up) for conn, sec, up in scene._beam_blocks]
     for k, sec in enumerate(sections):
         lines += ["", f"[sections.s{k}]"]
         for field in (*_RAW, "density"):
@@ -494,13 +495,7 @@ def dumps(scene, analysis: dict | None = None) -> str:
     names = {v: k for k, v in _solid_types().items()}
     for element, group in scene._solid_blocks.items():
         for conn, mat in group:
-            for k, m in enumerate(materials):
-                if m is mat:
-                    break
-            else:
-                k = len(materials)
-                materials.append(mat)
-            solids.append((names[element], conn, k))
+            solids.append((names[element], conn, _index_of(materials, mat)))
     for k, mat in enumerate(materials):
         lines += ["", f"[materials.m{k}]"]
         for field in _MATERIAL:

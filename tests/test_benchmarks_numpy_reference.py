@@ -1,24 +1,20 @@
 """The NumPy reference of ``benchmarks/element_throughput.py`` (``benchmarks/_beam_numpy.py``) computes corojax's beam
 force: the benchmark's comparison is only meaningful while it does."""
 
-import importlib.util
-import pathlib
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+import _benchmarks
 import corojax as cj
 from corojax.elements import beam
 
-_PATH = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "_beam_numpy.py"
+_PATH = _benchmarks.BENCHMARKS / "_beam_numpy.py"
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("_beam_numpy", _PATH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _benchmarks.load("_beam_numpy")
 
 
 def test_numpy_reference_force_matches_corojax():

@@ -1,24 +1,20 @@
 """``benchmarks/compare_opensees.py`` without openseespy: one clear message, exit status 0, nothing run or written;
 and the closed form its end-moment error is measured against."""
 
-import importlib.util
 import os
-import pathlib
 import subprocess
 import sys
 
 import numpy as np
 
+import _benchmarks
 import corojax as cj
 
-_PATH = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "compare_opensees.py"
+_PATH = _benchmarks.BENCHMARKS / "compare_opensees.py"
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("compare_opensees", _PATH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _benchmarks.load("compare_opensees")
 
 
 def test_without_openseespy_prints_one_message_and_exits_0(tmp_path):
