@@ -124,11 +124,9 @@ def solid_damping_one(model: Model, element, x, v, X0, material) -> Float[Array,
 def beam_forces(model: Model, x: Positions, q: Quaternions) -> Float[Array, "e 12"]:
     """Element internal forces of every beam (eq. 7, or the linear force), ``(e, 12)``."""
     xe, qe = _beam_state(model, x, q)
-    if _linear(model):
-        return jax.vmap(beam_element.linear_internal_force)(
-            xe, qe, *beam_rest(model), model.beams.reference, model.beams.section
-        )
-    return jax.vmap(beam_element.internal_force)(xe, qe, model.beams.reference, model.beams.section)
+    return jax.vmap(lambda *a: beam_force_one(model, *a))(
+        xe, qe, beam_rest(model), model.beams.reference, model.beams.section
+    )
 
 
 def _solid_state(model: Model, group, x: Positions):
@@ -140,9 +138,7 @@ def solid_forces(model: Model, x: Positions) -> tuple[Array, ...]:
     """Internal forces of every solid group (co-rotated, or ``K0 (x - X0)`` with linear kinematics), one
     ``(e, 3n)`` array per group (world axes)."""
     return tuple(
-        jax.vmap(g.element.linear_internal_force if _linear(model) else g.element.internal_force)(
-            *_solid_state(model, g, x), g.material
-        )
+        jax.vmap(lambda *a, el=g.element: solid_force_one(model, el, *a))(*_solid_state(model, g, x), g.material)
         for g in model.solids
     )
 

@@ -737,12 +737,10 @@ def linear_force_and_tangent(
     Both are ``K_global`` at rest.
     """
     U, c = _linear_modes(q0, ref, section)
-    theta = rest_rotations(q, q0)
-    u = x - x0
-    stress = c * (U @ jnp.concatenate([u[0], theta[0], u[1], theta[1]]))
-    f = stress @ U
+    delta = _linear_displacement(x, q, x0, q0)
+    f = (c * (U @ delta)) @ U
     if exact:
-        lam = jax.vmap(rot.Lambda)(theta)
+        lam = jax.vmap(rot.Lambda)(jnp.stack([delta[3:6], delta[9:12]]))  # the rotation vectors theta_A, theta_B
         blocks = U.reshape(6, 4, 3)
         right = jnp.stack([blocks[:, 0], blocks[:, 1] @ lam[0].T, blocks[:, 2], blocks[:, 3] @ lam[1].T], axis=1)
         return f, U.T @ (c[:, None] * right.reshape(6, 12))
