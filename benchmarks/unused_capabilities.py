@@ -11,6 +11,11 @@ Cases (those the imported corojax supports):
 - ``bend_45``: ``solve_static(steps=4)`` of the 45-degree bend (8 elements), default (autodiff) and CRF tangents;
 - ``end_moment``: ``solve_static(steps=2)`` of a 10-element cantilever rolled into a circle;
 - ``bend_45_dense``: the bend with density 1 (a static solve must not build a mass: the same program);
+- ``bend_45_crf_K_GH``: the CRF tangent with the optional ``K_GH`` term (``geometric_H=True``, a static choice:
+  compiled only when asked for);
+- ``bend_45_gravity``: density 1 and gravity (``gravity`` is an array leaf, differentiable even when zero, so the
+  weight is in every static program: this case shows that it is the same program as ``bend_45``);
+- ``weight_alone``: the nodal weights by themselves (their share of a static program);
 - ``pendulum``: ``simulate`` of the flexible pendulum (HHT, 20 steps) without damping, with
   ``RayleighDamping(0.0, 0.0)`` (zero coefficients known at trace time: the damping terms must not be compiled)
   and with non-zero damping (they are).
@@ -80,6 +85,21 @@ def cases():
         return eqx.tree_at(lambda m: m.beams.section, model, eqx.tree_at(lambda s: s.density, sec, jnp.ones_like(sec.density)))
 
     out.append(("bend_45_dense", dense_bend, lambda m: cj.solve_static(m, steps=4, throw=False).x))
+    if "geometric_H" in getattr(cj.CRFTangent, "__dataclass_fields__", {}):
+        out.append(("bend_45_crf_K_GH", lambda: cj.scenes.bend_45(n=8).build(),
+                    lambda m: cj.solve_static(m, steps=4, tangent=cj.CRFTangent(geometric_H=True), throw=False).x))
+
+    def heavy_bend():
+        sc = cj.scenes.bend_45(n=8)
+        sc.add_gravity((0.0, 0.0, -9.81))
+        model = dense_bend()
+        import equinox as eqx  # noqa: PLC0415
+
+        return eqx.tree_at(lambda m: m.gravity, model, sc.build().gravity)
+
+    out.append(("bend_45_gravity", heavy_bend, lambda m: cj.solve_static(m, steps=4, throw=False).x))
+    if hasattr(cj, "assembly") and hasattr(cj.assembly, "weight"):
+        out.append(("weight_alone", heavy_bend, cj.assembly.weight))  # what the weight adds to a program
     if hasattr(cj, "simulate") and hasattr(cj.scenes, "flexible_pendulum"):
         pend = lambda: cj.scenes.flexible_pendulum().build()  # noqa: E731
         out += [

@@ -43,6 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .compilation import relieve_memory_maps
 from .model import Model
 
 __all__ = ["stack", "batch_size", "item", "failed", "map_model", "solve_static", "simulate"]
@@ -137,6 +138,7 @@ def map_model(
     if chunk_size is not None and (not isinstance(chunk_size, int) or chunk_size < 1):
         raise ValueError(f"chunk_size must be a positive integer or None, got {chunk_size!r}")
     arrays, static = eqx.partition(model, eqx.is_array)
+    relieve_memory_maps()
     if devices is None:
         return _vmapped(fn, arrays, static, chunk_size)
     devices = list(devices)

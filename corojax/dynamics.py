@@ -91,6 +91,7 @@ from jaxtyping import Array, Bool, Float, Int
 from . import assembly, progress, validation
 from . import rotations as rot
 from .adjoint import CheckpointAdjoint, implicit_step, march_fixed
+from .compilation import relieve_memory_maps
 from .elements import beam as beam_element
 from .elements import tie as tie_element
 from .linalg import AbstractLinearSolver, default_solver, to_dense
@@ -445,8 +446,10 @@ class _Physics(eqx.Module):
         return 0.5 * jnp.sum(p * jnp.concatenate([v, w], axis=1))
 
     def damping_force(self, model, x, q, v, w) -> Float[Array, "nodes 6"] | None:
-        if self.damping is None:
-            return None
+        if self.damping is None or not (
+            _may_be_nonzero(self.damping.mass) or _may_be_nonzero(self.damping.stiffness)
+        ):
+            return None  # no damping term in the program (also for coefficients known to be zero)
         f = jnp.zeros((model.n_nodes, 6), x.dtype)
         if _may_be_nonzero(self.damping.mass):
             f = f + self.damping.mass * self.momenta(model, x, q, v, w)
@@ -913,8 +916,8 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         du = jnp.concatenate([dx, theta], axis=1)
         w_ext = 0.5 * (applied_work(s0, load(t0), du) + applied_work(s1, load(t1), du))
         w_damp = jnp.zeros((), dtype)
-        if physics.damping is not None:
-            f0 = physics.damping_force(model, s0.x, s0.q, s0.v, s0.w)
+        f0 = physics.damping_force(model, s0.x, s0.q, s0.v, s0.w)
+        if f0 is not None:
             f1 = physics.damping_force(model, s1.x, s1.q, s1.v, s1.w)
             w_damp = 0.5 * jnp.sum((f0 + f1) * du)
         return (book[0] + w_ext, book[1] + w_damp)
@@ -1453,6 +1456,7 @@ def simulate(
         integrator = eqx.tree_at(lambda h: h.alpha, integrator, jnp.asarray(integrator.alpha, model.dtype))
     # dt and the steps per saved row are traced: another dt or t_end with the same number of rows reuses the
     # compiled program
+    relieve_memory_maps()
     with progress.running(progress_meter, "simulate"):
         traj = _simulate_jit(
             model,
@@ -1544,4 +1548,5 @@ def modes(model: Model, k: int = 6, *, mass: AbstractMass | None = None, tangent
         raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")
     mass = ConsistentMass() if mass is None else mass
     tangent = AutodiffTangent() if tangent is None else tangent
+    relieve_memory_maps()
     return _modes(model, k, mass, tangent)

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from . import assembly, progress, validation
+from .compilation import relieve_memory_maps
 from .implicit import equilibrium
 from .linalg import AbstractLinearSolver, default_solver
 from .model import Model
@@ -34,7 +35,8 @@ class RESULTS(eqx.Enumeration):
     )
     singular_tangent = (
         "The tangent stiffness is singular (the linear solve gave non-finite values): the structure may be a "
-        "mechanism (check the supports) or at a bifurcation/limit point (try arc_length)."
+        "mechanism (check the supports) or at a bifurcation/limit point (try arc_length), or too ill-conditioned "
+        "for the working precision (e.g. tens of thousands of short elements in one bent chain)."
     )
     nonfinite_residual = "The residual became non-finite (NaN or inf): check the input values."
     invalid_model = (
@@ -405,6 +407,7 @@ def solve_static(
     if linear_solver is None:
         linear_solver = default_solver()
     progress.check(progress_meter)
+    relieve_memory_maps()
     with progress.running(progress_meter, "solve_static load levels"):
         result = _solve_static_jit(
             model,
@@ -639,6 +642,7 @@ def arc_length(
     validation.check_mechanism(model)
     if linear_solver is None:
         linear_solver = default_solver()
+    relieve_memory_maps()
     path = _arc_length_jit(
         model,
         ds_c.astype(model.dtype),

@@ -7,6 +7,8 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import gc  # noqa: E402
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
@@ -14,11 +16,7 @@ jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
 # The longest files (mostly compile time) first. NOTE: under `-n 2 --dist loadfile` xdist re-sorts files by their
-# number of tests unless `--no-loadscope-reorder` is given, so this order only holds for runs without xdist. With
-# `--no-loadscope-reorder` (tried 2026-12-14) a worker crashed twice in two full runs with a segfault inside XLA's
-# compile of a solve_static / arc_length program in test_statics.py, which then ran after the long dynamics files in
-# the same process (test_statics.py alone passes): suspected heap corruption from an earlier test, not yet found,
-# so the option is not used.
+# number of tests unless `--no-loadscope-reorder` is given, so this order only holds for runs without xdist.
 _LONG_FIRST = (
     "test_dynamics_hht.py",
     "test_diffrax.py",
@@ -48,6 +46,22 @@ _LONG_FIRST = (
 #   ::test_large_rotations_many_turns_stay_stable, test_dynamics_hht.py::test_hht_order_two, test_diffrax.py::
 #   test_hht_and_tsit5_agree_on_the_pendulum, test_solid_dynamics.py::test_free_solids_fall_with_g, test_cli.py::
 #   test_simulate_pendulum_json_and_plot; test_linear_kinematics.py: the linear vs CR vibration comparison
+#   2026-12-14 (ninth session): test_extremes.py::test_one_hundred_thousand_elements (~3 min),
+#   test_compilation.py::test_without_the_guard_xla_crashes_near_the_memory_map_limit (the guard's counter-check)
+
+
+# Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth
+# session were the process running out of memory mappings (vm.max_map_count, 65,530): each compiled program keeps
+# hundreds (~540 per test in tests/test_statics.py, measured), a worker runs ~250 tests, and nothing freed them.
+# corojax's own guard (corojax.compilation) clears JAX's caches at its next solve once half the limit is used; the
+# tests also compile outside solves (element kernels, gradients), so every test's teardown checks as well, lower.
+def pytest_runtest_teardown(item, nextitem):
+    from corojax import compilation  # noqa: PLC0415  (not at conftest import: jaxtyping's import hook comes later)
+
+    used, limit = compilation.memory_maps()
+    if limit and used > 0.4 * limit:
+        jax.clear_caches()
+        gc.collect()
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -1,8 +1,8 @@
 """Numerical extremes that are legal input: many turns, local rotations near pi, slenderness, unit scales, stiffness
 jumps, tiny loads, extreme time steps. Each test is named for its extreme and prints the measured outcome.
 
-Most statics cases share one topology (a 4-element cantilever), so they reuse one compiled program. (100,000
-elements: benchmarks/statics_scaling.py.)"""
+Most statics cases share one topology (a 4-element cantilever), so they reuse one compiled program. 100,000
+elements: `test_one_hundred_thousand_elements` (slow: ~3 min here) and benchmarks/statics_scaling.py.)"""
 
 import jax.numpy as jnp
 import numpy as np
@@ -122,6 +122,37 @@ def test_one_element_cantilever():
     u, res = _tip_deflection(_cantilever(E=1e7, L=2.0, h=0.2, P=1e-2, n=1))
     EI = 1e7 * 0.2**4 / 12
     np.testing.assert_allclose(u, 1e-2 * 8.0 / (3 * EI), rtol=1e-6)
+
+
+@pytest.mark.slow
+def test_one_hundred_thousand_elements():
+    """10,000 clamped 10-element cantilevers side by side (100,000 elements, 600,000 free dofs, sparse direct
+    solver), each with a tip load in the linear range: every tip equals a lone cantilever's to round-off and
+    P L^3 / 3EI to the geometric nonlinearity. (One chain of 100,000 elements in bending is beyond float64: its
+    stiffness condition number grows as n^3; measured 2026-12-14, `scenes.cantilever_tip_load(n=...)`: 10,000
+    elements end with the singular-tangent status, 100,000 with Newton's failure status, never a wrong answer.)"""
+    sec = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=0.05, height=0.05)
+    EI = float(sec.E * sec.Iz)
+    P = 1e-3 * 3.0 * EI  # tip deflection 1e-3 of the length
+
+    def comb(teeth):
+        sc, tips = cj.Scene(), []
+        for k in range(teeth):
+            ids = sc.add_beam_line([0.0, 0.2 * k, 0.0], [1.0, 0.2 * k, 0.0], n=10, section=sec)
+            sc.fix(ids[0])
+            sc.add_load(ids[-1], force=(0.0, 0.0, -P))
+            tips.append(ids[-1])
+        return sc.build(), np.array(tips)
+
+    model, tips = comb(10_000)
+    assert model.beams.nodes.array.shape[0] == 100_000
+    res = cj.solve_static(model, steps=1, tangent=cj.CRFTangent())
+    u = -np.asarray(res.x[tips, 2])
+    lone = -float(cj.solve_static(comb(1)[0], steps=1, tangent=cj.CRFTangent()).x[-1, 2])
+    print(f"\n100,000 elements: {int(res.iterations[0])} iterations, tip spread {np.ptp(u) / u.mean():.1e}, "
+          f"vs one cantilever {abs(u.mean() / lone - 1):.1e}, vs PL^3/3EI {abs(u.mean() / (P / (3 * EI)) - 1):.1e}")
+    np.testing.assert_allclose(u, lone, rtol=1e-10)
+    np.testing.assert_allclose(u.mean(), P / (3 * EI), rtol=1e-5)
 
 
 # ------------------------------------------------------------------ HHT time steps

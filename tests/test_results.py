@@ -2,6 +2,7 @@
 
 import json
 import os
+import types
 import zipfile
 
 import jax
@@ -75,6 +76,24 @@ def test_a_failed_write_leaves_the_old_file_intact(tmp_path, monkeypatch):
         results.save(tmp_path / "r.npz", _static_result(steps=5))
     assert (tmp_path / "r.npz").read_bytes() == before
     assert sorted(os.listdir(tmp_path)) == ["r.json", "r.npz"]
+
+
+def test_a_failed_vtk_write_leaves_the_old_file_intact(tmp_path, monkeypatch):
+    import meshio  # noqa: PLC0415
+
+    model = cj.scenes.cantilever_tip_load(n=2).build()
+    path = cj.io.write_vtk(tmp_path / "m.vtu", model)
+    before = path.read_bytes()
+
+    def half_then_fail(filename, mesh, *args, **kwargs):
+        with open(filename, "w") as f:
+            f.write("<VTKFile")  # a partial file, then the writer dies
+        raise OSError("disk full")
+
+    monkeypatch.setattr(meshio, "write", half_then_fail)
+    with pytest.raises(OSError, match="disk full"):
+        cj.io.write_vtk(path, model, types.SimpleNamespace(x=model.x0 + 1.0, q=model.q0))
+    assert path.read_bytes() == before and os.listdir(tmp_path) == ["m.vtu"]  # no temporary file left
 
 
 def test_truncated_and_malformed_files_give_clear_errors(tmp_path):
