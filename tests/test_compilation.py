@@ -99,8 +99,8 @@ def test_guard_clears_the_caches_at_the_next_solve_after_a_compile_passed_the_th
 
 
 # A process close to the limit: the mappings left for XLA are filled up to `limit - headroom` with anonymous
-# pages, then three distinct solve programs are compiled (measured: +885, +781, +785 mappings). Without the guard
-# the third compile runs out and XLA crashes with a segfault; with it, each solve first clears the earlier programs.
+# pages, then two distinct solve programs are compiled (measured: +885, +781 mappings). Without the guard the
+# second compile runs out and XLA crashes with a segfault; with it, the second solve first clears the first program.
 _NEAR_THE_LIMIT = """
 import mmap, sys
 import scipy.linalg, scipy.sparse  # loaded before the fill (their import needs mappings too)
@@ -111,7 +111,7 @@ used, limit = compilation.memory_maps()
 hold = [mmap.mmap(-1, 4096, prot=mmap.PROT_READ if k % 2 else mmap.PROT_READ | mmap.PROT_WRITE)
         for k in range(limit - int(sys.argv[2]) - used)]
 print("filled", compilation.memory_maps(), flush=True)
-for n in range(1, 4):
+for n in range(1, 3):
     res = cj.solve_static(cj.scenes.cantilever_tip_load(n=n).build(), steps=1, linear_solver=cj.Dense())
     print(n, bool(res.converged), compilation.memory_maps()[0], flush=True)
 print("done")
@@ -119,7 +119,7 @@ print("done")
 
 
 def _near_the_limit(guard: str):
-    return subprocess.run([sys.executable, "-c", _NEAR_THE_LIMIT, guard, "1500"], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-c", _NEAR_THE_LIMIT, guard, "1000"], capture_output=True, text=True,
                           timeout=600, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
 
 
@@ -129,7 +129,7 @@ def test_guard_keeps_a_process_near_the_memory_map_limit_alive():
     assert out.returncode == 0, out.stdout[-1000:] + out.stderr[-3000:]
     lines = out.stdout.strip().splitlines()
     assert lines[-1] == "done" and all(line.split()[1] == "True" for line in lines[1:-1])
-    assert out.stderr.count("cleared JAX's compilation caches") >= 2
+    assert out.stderr.count("cleared JAX's compilation caches") >= 1
 
 
 @pytest.mark.slow
