@@ -145,6 +145,7 @@ from jaxtyping import Array, Float, Int, PyTree, UInt
 __all__ = [
     "AbstractLinearSolver",
     "AutoSolver",
+    "Banded",
     "Dense",
     "SparseDirect",
     "SparsityPattern",
@@ -365,6 +366,265 @@ class Dense(AbstractLinearSolver):
             return _flag_singular(x, a0.T @ x - b, b, rtol, axis=0)
 
         return jax.lax.custom_linear_solve(lambda x: a @ x, rhs, solve, transpose_solve)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Banded
+# --------------------------------------------------------------------------------------------------------------
+
+
+class _BandedState(eqx.Module):
+    """Pattern plus its lower and upper bandwidths (``A[i, j] = 0`` unless ``-lower <= j - i <= upper``)."""
+
+    pattern: SparsityPattern
+    lower: int = eqx.field(static=True)
+    upper: int = eqx.field(static=True)
+
+
+def _band_table(pattern: SparsityPattern, p: int, q: int) -> np.ndarray | None:
+    """``(n, p + q + 1)`` slot of ``A[i, i + j - p]`` for every band position ``(i, j)`` (``nnz`` where the pattern has
+    none), or None when the pattern is traced. ``ValueError`` when an entry lies outside the band."""
+    if _is_tracer(pattern.rows) or _is_tracer(pattern.cols):
+        return None
+    rows, cols = np.asarray(pattern.rows, np.int64), np.asarray(pattern.cols, np.int64)
+    offset = cols - rows
+    if rows.size and (offset.min() < -p or offset.max() > q):
+        raise ValueError(
+            f"Banded: the pattern has entries outside the band (lower {p}, upper {q}) of the state it was given; "
+            "make the state with Banded().init of this pattern"
+        )
+    table = np.full((pattern.n, p + q + 1), rows.shape[0], dtype=np.int64)
+    table[rows, offset + p] = np.arange(rows.shape[0])
+    return table
+
+
+def _band(state: _BandedState, values: Array) -> Array:
+    """Band rows ``(n, p + q + 1)`` of ``A``: ``band[i, j] = A[i, i + j - p]`` (zero outside the matrix)."""
+    p, q, pat = state.lower, state.upper, state.pattern
+    table = _band_table(pat, p, q)
+    if table is None:
+        return jnp.zeros((pat.n, p + q + 1), values.dtype).at[pat.rows, pat.cols - pat.rows + p].add(values)
+    return jnp.concatenate([values, jnp.zeros((1,), values.dtype)])[table]
+
+
+def _band_gather(band: Array, rows: np.ndarray, cols: np.ndarray) -> Array:
+    """``band[rows, cols]`` for static index arrays (trailing batch axes of ``band`` kept), with rows ``>= n`` (below
+    the matrix) read as zero."""
+    n = band.shape[0]
+    padded = jnp.concatenate([band, jnp.zeros((1, *band.shape[1:]), band.dtype)])
+    return padded[np.where(rows < n, rows, n), cols]
+
+
+def _band_transpose(band: Array, p: int, q: int) -> Array:
+    """Band rows of ``A^T`` (lower bandwidth ``q``, upper ``p``) from those of ``A``."""
+    n = band.shape[0]
+    c, t = np.meshgrid(np.arange(n), np.arange(p + q + 1), indexing="ij")
+    r = c + t - q  # A^T[c, c + t - q] = A[c + t - q, c] = band[r, p + q - t]
+    return _band_gather(band, np.where(r >= 0, r, n), np.broadcast_to(p + q - t, r.shape))
+
+
+def _band_matvec(band: Array, p: int, x: Array) -> Array:
+    """``A x`` from the band rows of ``A`` (one static gather of ``x``, no scatter)."""
+    n, w = band.shape
+    x_pad = jnp.concatenate([jnp.zeros((p,), x.dtype), x, jnp.zeros((w - 1 - p,), x.dtype)])
+    return jnp.sum(band * x_pad[np.arange(n)[:, None] + np.arange(w)[None, :]], axis=1)
+
+
+# The band kernels below take arrays with any number of trailing batch axes (the unbatched call has none). Under
+# vmap they are called once for the whole batch with the batch moved last (jax.custom_batching.custom_vmap): every
+# step of their scans then works on contiguous vectors of batch entries, where vmap's own rule would put the batch
+# first and leave each step small strided (12 x 12) pieces (measured, 1000 bend_45 tangents of 48 dofs: see Banded).
+
+
+def _batch_last(fn):
+    """``fn`` (whose arguments and results are arrays with trailing batch axes) with a vmap rule that moves the
+    mapped axis of every argument last (broadcasting unmapped ones) and the results' back to the front."""
+    wrapped = jax.custom_batching.custom_vmap(fn)
+
+    @wrapped.def_vmap
+    def rule(axis_size, in_batched, *args):
+        moved = [jnp.moveaxis(a, 0, -1) if batched else jnp.broadcast_to(a[..., None], (*a.shape, axis_size))
+                 for a, batched in zip(args, in_batched)]
+        out = wrapped(*moved)
+        return jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), out), jax.tree.map(lambda _: True, out)
+
+    return wrapped
+
+
+def _band_lu_scan(window: Array, new_col: Array, new_row: Array, unroll: int) -> tuple[Array, Array]:
+    """The pivot loop of :func:`_band_lu` (no constants inside: under a batched ``lax.cond`` JAX batches the
+    constants of a ``custom_vmap`` function, which it does not allow)."""
+
+    def step(w, xs):
+        col, row = xs
+        u = w[0]
+        l = w[1:, 0] / u[0][None]
+        schur = w[1:, 1:] - l[:, None] * u[None, 1:]
+        w = jnp.concatenate([jnp.concatenate([schur, col[:, None]], axis=1), row[None, :]], axis=0)
+        return w, (u, l)
+
+    _, (u_rows, l_cols) = jax.lax.scan(step, window, (new_col, new_row), unroll=unroll)
+    return u_rows, l_cols
+
+
+def _band_lu(band: Array, p: int, q: int, unroll: int) -> tuple[Array, Array]:
+    """LU without pivoting in the band: ``U_rows (n, q + 1)`` with ``U[k, k + t] = U_rows[k, t]`` and ``L_cols (n, p)``
+    with ``L[k + 1 + s, k] = L_cols[k, s]`` (unit diagonal).
+
+    A ``lax.scan`` over the ``n`` pivots whose carry is the active ``(p + 1, q + 1)`` window of the Schur
+    complement (rows ``k..k+p``, columns ``k..k+q``): each step takes the pivot row and the multipliers, applies the
+    rank-one update, and appends the column ``k + q + 1`` and the row ``k + p + 1`` of ``A``, which no earlier step
+    has touched. ``O(n p q)`` work in ``n`` steps of fixed shapes."""
+    n = band.shape[0]
+    k = np.arange(n)
+    r0, c0 = np.meshgrid(np.arange(p + 1), np.arange(q + 1), indexing="ij")
+    window = _band_gather(band, r0, c0 - r0 + p)  # A[r, c], r <= p, c <= q
+    s = np.arange(p)
+    new_col = _band_gather(band, k[:, None] + 1 + s[None, :], np.broadcast_to(q + p - s, (n, p)))  # A[k+1+s, k+q+1]
+    t = np.arange(q + 1)
+    new_row = _band_gather(band, np.broadcast_to(k[:, None] + p + 1, (n, q + 1)), np.broadcast_to(t, (n, q + 1)))
+    return _batch_last(lambda w, c, r: _band_lu_scan(w, c, r, unroll))(window, new_col, new_row)
+
+
+def _band_forward(coef: Array, diag: Array | None, b: Array, unroll: int) -> Array:
+    """Solve ``T y = b``, ``T`` lower triangular with ``T[k + 1 + s, k] = coef[k, s]`` and diagonal ``diag`` (ones if
+    None); column-oriented, the carry the next ``m`` entries of the updated right-hand side."""
+    n, m = coef.shape[:2]
+    d = jnp.ones_like(b) if diag is None else diag
+    if m == 0:
+        return b / d
+    b_pad = jnp.concatenate([b, jnp.zeros((m, *b.shape[1:]), b.dtype)])
+
+    def step(c, xs):
+        cf, b_next, dk = xs
+        yk = c[0] / dk
+        return jnp.concatenate([c[1:], b_next[None]]) - cf * yk[None], yk
+
+    _, y = jax.lax.scan(step, b_pad[:m], (coef, b_pad[m:], d), unroll=unroll)
+    return y
+
+
+def _band_backward(coef: Array, diag: Array | None, y: Array, unroll: int) -> Array:
+    """Solve ``T x = y``, ``T`` upper triangular with ``T[k, k + 1 + s] = coef[k, s]`` and diagonal ``diag`` (ones if
+    None); row-oriented from the last row, the carry ``x[k+1 .. k+m]``."""
+    n, m = coef.shape[:2]
+    d = jnp.ones_like(y) if diag is None else diag
+    if m == 0:
+        return y / d
+
+    def step(c, xs):
+        cf, yk, dk = xs
+        xk = (yk - jnp.sum(cf * c, axis=0)) / dk
+        return jnp.concatenate([xk[None], c[:-1]]), xk
+
+    _, x = jax.lax.scan(step, jnp.zeros((m, *y.shape[1:]), y.dtype), (coef, y, d), reverse=True, unroll=unroll)
+    return x
+
+
+def _band_lu_solve(u_rows: Array, l_cols: Array, b: Array, transpose: bool, unroll: int) -> Array:
+    """``A^-1 b`` (``A^-T b`` if ``transpose``) from :func:`_band_lu`'s factors."""
+
+    def impl(u, l, rhs):
+        if transpose:  # A^T x = b: U^T z = b, L^T x = z
+            return _band_backward(l, None, _band_forward(u[:, 1:], u[:, 0], rhs, unroll), unroll)
+        return _band_backward(u[:, 1:], u[:, 0], _band_forward(l, None, rhs, unroll), unroll)  # L y = b, U x = y
+
+    return _batch_last(impl)(u_rows, l_cols, b)
+
+
+class Banded(AbstractLinearSolver):
+    """LU factorization in the band of the pattern, **without pivoting**, as ``lax.scan`` loops of fixed shapes:
+    for chain-like patterns (a beam chain numbered along it: half-bandwidth 11 for 6-dof nodes), batched cheaply
+    under ``vmap`` (every operation vectorizes over the batch, where :class:`Dense` runs one LAPACK ``getrf`` per
+    item). float32 and float64.
+
+    ``init`` finds the lower and upper bandwidths ``p``, ``q`` of the pattern (it must be concrete: they fix array
+    shapes) and raises ``ValueError`` when the pattern is not banded: ``2 max(p, q) >= n`` (the band then holds the
+    corners of the matrix; use :class:`Dense` or :class:`SparseDirect`). The factorization costs ``~2 n p q`` flops
+    and ``n`` scan steps, each solve ``2 n (p + q)`` flops and ``2 n`` steps. The result is exact (to rounding) for
+    any matrix whose entries lie in the band; the band structure is not assumed beyond the pattern's entries.
+
+    **No pivoting.** Diagonal pivots are used as they come, which is stable for diagonally dominant and symmetric
+    positive definite matrices and, in practice, for the near-symmetric tangents of stable structures. A zero
+    pivot (a singular matrix, or a regular one that needs row exchanges, e.g. a zero diagonal entry) gives
+    inf/NaN; a tiny one gives a large residual. Both are caught by the residual check that :class:`Dense` also
+    does (``max|A x - b| / max|b| > singular_rtol``: the result is NaN), so a solve returns either a solution to
+    that residual or NaN, never silent garbage; with ``singular_rtol=None`` nothing is checked.
+
+    **Fields:**
+    - ``singular_rtol``: a solve with ``max|A x - b| / max|b|`` above it returns NaN (``None``: no check).
+    - ``unroll``: the ``unroll`` of the ``lax.scan`` loops (steps per loop iteration; more is faster for small ``n``
+      and compiles longer).
+    """
+
+    singular_rtol: float | None = eqx.field(static=True, default=DEFAULT_SINGULAR_RTOL)
+    unroll: int = eqx.field(static=True, default=4)
+
+    def init(self, pattern: SparsityPattern) -> _BandedState:
+        if _is_tracer(pattern.rows) or _is_tracer(pattern.cols):
+            raise ValueError(
+                "Banded.init needs a concrete pattern (its bandwidths fix array shapes); call init outside jit, or "
+                "on Model.dofs.pattern(), which is concrete under jit"
+            )
+        rows, cols = np.asarray(pattern.rows, np.int64), np.asarray(pattern.cols, np.int64)
+        p = int(max(0, (rows - cols).max(initial=0)))
+        q = int(max(0, (cols - rows).max(initial=0)))
+        n = pattern.n
+        if max(p, q) > 0 and 2 * max(p, q) >= n:
+            raise ValueError(
+                f"Banded: the pattern is not banded: lower bandwidth {p}, upper {q} for n = {n} (needs "
+                f"2 max(lower, upper) < n); use Dense or SparseDirect, or number the dofs along the chain"
+            )
+        return _BandedState(pattern=pattern, lower=p, upper=q)
+
+    def solve(self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
+        return self._solve(state, values, rhs, transpose=False)
+
+    def solve_transpose(
+        self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]
+    ) -> Float[Array, " n"]:
+        return self._solve(state, values, rhs, transpose=True)
+
+    def _solve(self, state: Any, values: Array, rhs: Array, transpose: bool) -> Array:
+        if not isinstance(state, _BandedState):
+            raise TypeError(f"Banded.solve needs the state returned by Banded.init, got {type(state).__name__}")
+        pat, p, q = state.pattern, state.lower, state.upper
+        _check_inputs("Banded", pat, values, rhs, (jnp.float32, jnp.float64))
+        unroll, rtol = self.unroll, self.singular_rtol
+        band = _band(state, values)
+        band0 = jax.lax.stop_gradient(band)  # the factorization is never differentiated: custom_linear_solve owns AD
+        band0_t = _band_transpose(band0, p, q)  # (the residual checks of A^T solves; dropped by XLA when unused)
+        u_rows, l_cols = _band_lu(band0, p, q, unroll)
+
+        def _solve_lu(b, t):
+            return _band_lu_solve(u_rows, l_cols, b, t, unroll)
+
+        if _band_table(pat, p, q) is None:
+            # traced pattern: products straight from the entries (a traced entry outside the band would be dropped
+            # from the band, and this residual check then flags the solve)
+            rows, cols = (pat.cols, pat.rows) if transpose else (pat.rows, pat.cols)
+            v0 = jax.lax.stop_gradient(values)
+            mv = lambda x: _coo_matvec(rows, cols, values, x, pat.n)  # noqa: E731
+            mv0 = lambda x: _coo_matvec(rows, cols, v0, x, pat.n)  # noqa: E731
+            mv0_t = lambda x: _coo_matvec(cols, rows, v0, x, pat.n)  # noqa: E731
+        elif transpose:
+            band_t = _band_transpose(band, p, q)
+            mv = lambda x: _band_matvec(band_t, q, x)  # noqa: E731
+            mv0, mv0_t = (lambda x: _band_matvec(band0_t, q, x)), (lambda x: _band_matvec(band0, p, x))
+        else:
+            mv = lambda x: _band_matvec(band, p, x)  # noqa: E731
+            mv0, mv0_t = (lambda x: _band_matvec(band0, p, x)), (lambda x: _band_matvec(band0_t, q, x))
+        # mv0 is the product with the matrix being solved (A, or A^T for solve_transpose), mv0_t with its transpose
+
+        def forward_solve(_, b):
+            x = _solve_lu(b, transpose)
+            return _flag_singular(x, mv0(x) - b, b, rtol, axis=0)
+
+        def transpose_solve(_, b):
+            x = _solve_lu(b, not transpose)
+            return _flag_singular(x, mv0_t(x) - b, b, rtol, axis=0)
+
+        return jax.lax.custom_linear_solve(mv, rhs, forward_solve, transpose_solve)
 
 
 # --------------------------------------------------------------------------------------------------------------
