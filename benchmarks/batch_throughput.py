@@ -7,8 +7,8 @@ and the same batch on one process pinned to one core vs two processes pinned to 
 
 Variants: ``scenes.bend_45(n=8, load=P)`` with P spread over 300..600 (the published load levels), 4 load steps,
 ``--tangent`` (default ``crf``: ``cj.CRFTangent()``; ``autodiff``, ``symmetric``) and ``--solver`` (default
-``auto``: the default solver, dense LU for these 48 dofs; ``dense``, ``sparse``), the same settings for the loop
-and the batch. Why CRF by default: the batch amortizes the per-operation cost of the compiled Newton loop, which
+``auto``: the default solver, dense LU for these 48 dofs; ``dense``, ``sparse``, ``banded``: ``cj.linalg.Banded()``,
+the band LU; one or more), the same settings for the loop and the batch. Why CRF by default: the batch amortizes the per-operation cost of the compiled Newton loop, which
 dominates a single solve of 8 elements with the CRF tangent; the exact (``jax.jacfwd``) tangent costs as much per
 element in a batch as alone (about 60 us per element and Newton pass, both ways), so its batch gains little
 (measured in ``benchmarks/results/batch_throughput.json``). Times are medians of ``--repeats`` runs after a first
@@ -56,7 +56,7 @@ def solver_options(tangent: str, solver: str) -> dict:
     import corojax as cj  # noqa: PLC0415
 
     tangents = {"crf": cj.CRFTangent(), "autodiff": cj.AutodiffTangent(), "symmetric": cj.SymmetricCRFTangent()}
-    solvers = {"auto": None, "dense": cj.Dense(), "sparse": cj.SparseDirect()}
+    solvers = {"auto": None, "dense": cj.Dense(), "sparse": cj.SparseDirect(), "banded": cj.linalg.Banded()}
     options = {"tangent": tangents[tangent]}
     if solvers[solver] is not None:
         options["linear_solver"] = solvers[solver]
@@ -195,7 +195,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--tangent", nargs="+", choices=["crf", "autodiff", "symmetric"], default=["crf"],
                         help="one or more; the scaling run uses the first")
-    parser.add_argument("--solver", choices=["auto", "dense", "sparse"], default="auto")
+    parser.add_argument("--solver", nargs="+", choices=["auto", "dense", "sparse", "banded"], default=["auto"],
+                        help="one or more; the scaling run uses the first")
     parser.add_argument("--chunk-size", type=int, default=None,
                         help="cj.batch.solve_static's chunk_size (default: its default; 0: one vmap)")
     parser.add_argument("--out")
@@ -206,7 +207,8 @@ def main() -> None:
     chunk_size = cj.batch.DEFAULT_CHUNK_SIZE if args.chunk_size is None else (args.chunk_size or None)
     rows = []
     for tangent in args.tangent:
-        rows += batch_vs_loop(args.sizes, args.repeats, args.steps, tangent, args.solver, chunk_size)
+        for solver in args.solver:
+            rows += batch_vs_loop(args.sizes, args.repeats, args.steps, tangent, solver, chunk_size)
     report = {
         "benchmark": "batch_throughput",
         "machine": machine(),
@@ -214,7 +216,7 @@ def main() -> None:
         "rows": rows,
     }
     if args.scaling_batch:
-        report["scaling"] = scaling(args.scaling_batch, args.steps, args.repeats, args.tangent[0], args.solver)
+        report["scaling"] = scaling(args.scaling_batch, args.steps, args.repeats, args.tangent[0], args.solver[0])
         report["scaling"]["load_average_after"] = os.getloadavg()
     emit(report, args.out)
     if args.plot:
