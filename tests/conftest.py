@@ -48,6 +48,8 @@ _LONG_FIRST = (
 #   test_simulate_pendulum_json_and_plot; test_linear_kinematics.py: the linear vs CR vibration comparison
 #   2026-12-14 (ninth session): test_extremes.py::test_one_hundred_thousand_elements (~3 min),
 #   test_compilation.py::test_without_the_guard_xla_crashes_near_the_memory_map_limit (the guard's counter-check)
+#   test_linalg_banded.py: solve_static with Banded, vmap vs a Python loop, the bend_45 tangent, the checkpointed scan,
+#   the traced pattern (the random-matrix, refusal, singular, grad/jvp and a jitted vmap check stay)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

@@ -45,6 +45,12 @@ def test_random_banded_matches_dense(n, lower, upper):
     assert rel(x, la.Dense().solve(pattern, values, b)) < 1e-12
     assert rel(xt, la.Dense().solve_transpose(pattern, values, b)) < 1e-12
     assert rel(x, np.linalg.solve(a, np.asarray(b))) < 1e-12
+    if (n, lower, upper) == (48, 11, 11):  # the batch-last vmap rule (custom_vmap) against per-item solves
+        V = jnp.stack([values * (1.0 + 0.1 * k) for k in range(3)])
+        B = jnp.stack([b * (k + 1.0) for k in range(3)])
+        xv = jax.jit(jax.vmap(S.solve, (None, 0, 0)))(state, V, B)
+        for k in range(3):
+            assert rel(xv[k], jax.jit(S.solve)(state, V[k], B[k])) < 1e-12
 
 
 @pytest.mark.parametrize("nonsym", [False, True], ids=["spd", "nonsym"])
@@ -59,6 +65,7 @@ def test_beam_chain_matches_dense_and_numpy(nonsym):
     assert rel(la.Banded().solve_transpose(state, values, b), np.linalg.solve(dense.T, np.asarray(b))) < 1e-10
 
 
+@pytest.mark.slow
 def test_real_tangent_of_bend_45_matches_dense():
     model = cj.scenes.bend_45(n=8, load=600.0).build()
     res = cj.solve_static(model, steps=2, tangent=cj.CRFTangent())
@@ -77,6 +84,7 @@ def test_real_tangent_of_bend_45_matches_dense():
         assert backward(x) < 1e-15 and backward(x) < 10 * backward(xd) + 1e-16
 
 
+@pytest.mark.slow
 def test_solve_static_with_banded_matches_dense():
     model = cj.scenes.bend_45(n=8, load=600.0).build()
     res_d = cj.solve_static(model, steps=4, tangent=cj.CRFTangent(), linear_solver=la.Dense())
@@ -113,6 +121,7 @@ def test_state_of_another_pattern_is_refused():
         la.Banded().solve(eqx.tree_at(lambda s: s.pattern, state, wide), values_wide, jnp.ones(40))
 
 
+@pytest.mark.slow
 def test_traced_pattern_inside_jit():
     pattern, values, a = random_banded(40, 3, 5)
     state = la.Banded().init(pattern)
@@ -148,6 +157,7 @@ def test_grad_and_jvp_match_dense(transpose):
     assert rel(jf, np.linalg.inv(np.asarray(la.to_dense(pattern, values)))) < 1e-12 and rel(jr, jf) < 1e-12
 
 
+@pytest.mark.slow
 def test_vmap_matches_a_python_loop():
     pattern, values, _ = random_banded(48, 11, 11, seed=5)
     S = la.Banded()
@@ -172,6 +182,7 @@ def test_vmap_matches_a_python_loop():
     assert rel(gv, jax.vmap(g)(V)) < 1e-12
 
 
+@pytest.mark.slow
 def test_jit_traces_once_and_works_in_a_checkpointed_scan():
     pattern, values, _ = random_banded(60, 5, 5, seed=7)
     b = jnp.ones(60)
