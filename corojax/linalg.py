@@ -297,6 +297,22 @@ class AbstractLinearSolver(eqx.Module):
         return self
 
 
+class _OneSolveLinearSolver(AbstractLinearSolver):
+    """``solve`` and ``solve_transpose`` from one ``_solve(state, values, rhs, transpose)``."""
+
+    def solve(self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
+        return self._solve(state, values, rhs, transpose=False)
+
+    def solve_transpose(
+        self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]
+    ) -> Float[Array, " n"]:
+        return self._solve(state, values, rhs, transpose=True)
+
+    @abc.abstractmethod
+    def _solve(self, state: Any, values: Array, rhs: Array, transpose: bool) -> Array:
+        raise NotImplementedError
+
+
 def _check_inputs(solver: str, pattern: SparsityPattern, values: Array, rhs: Array, dtypes: tuple) -> None:
     if values.shape != (pattern.nnz,):
         raise ValueError(f"{solver}: values must have shape (nnz,) = ({pattern.nnz},), got {values.shape}")
@@ -326,7 +342,7 @@ def _flag_singular(x: Array, residual: Array, b: Array, rtol: float | None, axis
 # --------------------------------------------------------------------------------------------------------------
 
 
-class Dense(AbstractLinearSolver):
+class Dense(_OneSolveLinearSolver):
     """Scatter to a dense matrix and LU-factor it (LAPACK ``getrf``); float32 and float64.
 
     **Fields:**
@@ -337,14 +353,6 @@ class Dense(AbstractLinearSolver):
 
     def init(self, pattern: SparsityPattern) -> SparsityPattern:
         return pattern
-
-    def solve(self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
-        return self._solve(state, values, rhs, transpose=False)
-
-    def solve_transpose(
-        self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]
-    ) -> Float[Array, " n"]:
-        return self._solve(state, values, rhs, transpose=True)
 
     def _solve(self, pattern: Any, values: Array, rhs: Array, transpose: bool) -> Array:
         if not isinstance(pattern, SparsityPattern):
@@ -532,7 +540,7 @@ def _band_lu_solve(u_rows: Array, l_cols: Array, b: Array, transpose: bool, unro
     return _batch_last(impl)(u_rows, l_cols, b)
 
 
-class Banded(AbstractLinearSolver):
+class Banded(_OneSolveLinearSolver):
     """LU factorization in the band of the pattern, **without pivoting**, as ``lax.scan`` loops of fixed shapes:
     for chain-like patterns (a beam chain numbered along it: half-bandwidth 11 for 6-dof nodes), batched cheaply
     under ``vmap`` (every operation vectorizes over the batch, where :class:`Dense` runs one LAPACK ``getrf`` per
@@ -576,14 +584,6 @@ class Banded(AbstractLinearSolver):
                 f"2 max(lower, upper) < n); use Dense or SparseDirect, or number the dofs along the chain"
             )
         return _BandedState(pattern=pattern, lower=p, upper=q)
-
-    def solve(self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
-        return self._solve(state, values, rhs, transpose=False)
-
-    def solve_transpose(
-        self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]
-    ) -> Float[Array, " n"]:
-        return self._solve(state, values, rhs, transpose=True)
 
     def _solve(self, state: Any, values: Array, rhs: Array, transpose: bool) -> Array:
         if not isinstance(state, _BandedState):
@@ -843,7 +843,7 @@ def _klu_solve(key, values, b, transpose: bool, refine: bool, rtol: float | None
                              vmap_method="sequential")
 
 
-class SparseDirect(AbstractLinearSolver):
+class SparseDirect(_OneSolveLinearSolver):
     """Sparse LU (SuiteSparse KLU) reusing one symbolic analysis and pivot order per pattern; CPU, float64 inside.
 
     float32 values and rhs are solved in float64 and the result cast back to float32. The pattern must hold the
@@ -880,14 +880,6 @@ class SparseDirect(AbstractLinearSolver):
         else:
             key = jnp.asarray(_factors_key(np.asarray(pattern.rows), np.asarray(pattern.cols), n))
         return _KLUState(pattern=pattern, key=key)
-
-    def solve(self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
-        return self._solve(state, values, rhs, transpose=False)
-
-    def solve_transpose(
-        self, state: PyTree, values: Float[Array, " nnz"], rhs: Float[Array, " n"]
-    ) -> Float[Array, " n"]:
-        return self._solve(state, values, rhs, transpose=True)
 
     def _solve(self, state: Any, values: Array, rhs: Array, transpose: bool) -> Array:
         if not isinstance(state, _KLUState):
