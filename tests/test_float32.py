@@ -38,3 +38,18 @@ def test_float32_hht_short_run_matches_float64():
     err = float(np.max(np.abs(np.asarray(t32.x[:, -1, 1], np.float64) - np.asarray(t64.x[:, -1, 1])))) / amplitude
     print(f"\nfloat32 HHT, 8 steps: tip deflection error vs float64 {err:.1e} of the amplitude {amplitude:.2e}")
     assert err < 1e-2
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured 2026-12-14: where float32 breaks down. A 10 m cantilever of 400 elements (condition number of its "
+    "float64 tangent 1.05e11) reports success after 1 iteration with the tip at 0.24 % of PL^3/3EI: the Newton "
+    "correction from the float32 tangent is nearly zero and the round-off clause of the convergence test accepts "
+    "it (200 elements, condition number 6.6e9: 7e-5 from the closed form). Open defect of issue 8: such a solve "
+    "must fail with a status."))
+def test_float32_ill_conditioned_chain_is_either_right_or_flagged():
+    model = scenes.cantilever_tip_load(n=400).build(dtype=jnp.float32)
+    res = cj.solve_static(model, steps=1, tangent=cj.CRFTangent(), throw=False)
+    EI = 1e7 / 12.0
+    exact = 1e-4 * 3.0 * EI / 10.0**2 * 10.0**3 / (3.0 * EI)
+    tip = float(model.x0[-1, 2] - res.x[-1, 2])
+    assert (not bool(res.success)) or abs(tip / exact - 1.0) < 1e-2
