@@ -2,7 +2,7 @@
 jumps, tiny loads, extreme time steps. Each test is named for its extreme and prints the measured outcome.
 
 Most statics cases share one topology (a 4-element cantilever), so they reuse one compiled program. 100,000
-elements: `test_one_hundred_thousand_elements` (slow: ~3 min here) and benchmarks/statics_scaling.py.)"""
+elements: `test_one_hundred_thousand_elements` (slow: ~3 min here) and benchmarks/statics_scaling.py."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -128,9 +128,10 @@ def test_one_element_cantilever():
 def test_one_hundred_thousand_elements():
     """10,000 clamped 10-element cantilevers side by side (100,000 elements, 600,000 free dofs, sparse direct
     solver), each with a tip load in the linear range: every tip equals a lone cantilever's to round-off and
-    P L^3 / 3EI to the geometric nonlinearity. (One chain of 100,000 elements in bending is beyond float64: its
-    stiffness condition number grows as n^3; measured 2026-12-14, `scenes.cantilever_tip_load(n=...)`: 10,000
-    elements end with the singular-tangent status, 100,000 with Newton's failure status, never a wrong answer.)"""
+    P L^3 / 3EI to the geometric nonlinearity. (One chain of 100,000 elements in bending is beyond float64: the
+    condition number of `scenes.cantilever_tip_load(n)`'s tangent grows as n^4, measured 6.6e9 at 200 and 1.05e11
+    at 400 elements; 2026-12-14: 10,000 elements end with the singular-tangent status, 100,000 with the singular
+    check off with Newton's failure status, never success.)"""
     sec = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=0.05, height=0.05)
     EI = float(sec.E * sec.Iz)
     P = 1e-3 * 3.0 * EI  # tip deflection 1e-3 of the length
