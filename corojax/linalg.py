@@ -599,7 +599,7 @@ class Banded(_OneSolveLinearSolver):
         def _solve_lu(b, t):
             return _band_lu_solve(u_rows, l_cols, b, t, unroll)
 
-        if _band_table(pat, p, q) is None:
+        if _is_tracer(pat.rows) or _is_tracer(pat.cols):  # (_band above had no table for it either)
             # traced pattern: products straight from the entries (a traced entry outside the band would be dropped
             # from the band, and this residual check then flags the solve)
             rows, cols = (pat.cols, pat.rows) if transpose else (pat.rows, pat.cols)
