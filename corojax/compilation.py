@@ -54,6 +54,8 @@ def enable_compilation_cache(directory: str | os.PathLike | None = None, *, min_
 # --------------------------------------------------------------------------------------------------------------
 
 _BACKEND_COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"  # jax._src.dispatch.BACKEND_COMPILE_EVENT
+# a program loaded from the persistent compilation cache (enable_compilation_cache) holds its mappings as well
+_CACHE_RETRIEVAL_EVENT = "/jax/compilation_cache/cache_retrieval_time_sec"  # jax._src.compiler
 
 
 class _MapGuard:
@@ -84,8 +86,9 @@ def guard_memory_maps(fraction: float | None = 0.5) -> None:
 
 
 def _after_compile(event: str, duration: float, **kwargs) -> None:
-    """``jax.monitoring`` listener: after each backend compile, note when the mappings passed the threshold."""
-    if event != _BACKEND_COMPILE_EVENT or _MapGuard.fraction is None:
+    """``jax.monitoring`` listener: after each backend compile (or program loaded from the persistent cache),
+    note when the mappings passed the threshold."""
+    if event not in (_BACKEND_COMPILE_EVENT, _CACHE_RETRIEVAL_EVENT) or _MapGuard.fraction is None:
         return
     used, limit = memory_maps()
     if limit and used > _MapGuard.fraction * limit:

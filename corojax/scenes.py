@@ -49,18 +49,22 @@ def cantilever_tip_load(n: int = 4, *, length=10.0, load=None, section: BeamSect
     return sc
 
 
-def cantilever_end_moment(n: int = 10, *, turns=1.0, length=1.0, section: BeamSection | None = None) -> Scene:
+def cantilever_end_moment(
+    n: int = 10, *, turns=1.0, length=1.0, section: BeamSection | None = None, up=(0.0, 0.0, 1.0)
+) -> Scene:
     """Straight cantilever along x, clamped at the origin, world end moment ``(0, -M, 0)``, ``M = turns 2 pi EI/L``.
 
     It rolls up into ``turns`` full circles toward +z. For CR beams the answer is exact at the nodes: every
     element bends uniformly, so the nodes lie on the chord polygon of the circle of radius ``L / (2 pi turns)``
     (see :func:`cantilever_end_moment_solution`); node ``k`` is turned by ``2 pi turns k / n`` about ``-y``.
-    Default section 0.1 x 0.1, ``E = 1e7``.
+    Default section 0.1 x 0.1, ``E = 1e7``. ``up``: the beams' up vector, ``(0, 0, 1)`` (bending about the
+    elements' local z axis, ``I = Iz``) or ``(0, 1, 0)`` (about their local y axis, ``I = Iy``).
     """
     sec = BeamSection.rectangle(E=1.0e7, nu=0.0, width=0.1, height=0.1) if section is None else section
-    moment = turns * 2.0 * np.pi * sec.E * sec.Iz / length
+    about_local_y = abs(float(up[1])) > abs(float(up[2]))
+    moment = turns * 2.0 * np.pi * sec.E * (sec.Iy if about_local_y else sec.Iz) / length
     sc = Scene()
-    ids = sc.add_beam_line([0.0, 0.0, 0.0], [length, 0.0, 0.0], n=n, section=sec, up=(0.0, 0.0, 1.0))
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [length, 0.0, 0.0], n=n, section=sec, up=tuple(float(u) for u in up))
     sc.fix(ids[0])
     sc.add_load(ids[-1], moment=(0.0, -1.0 * moment, 0.0))
     return sc

@@ -57,6 +57,11 @@ class RESULTS(eqx.Enumeration):
         "The ODE solver failed (step size underflow, non-finite values, or the implicit stages did not "
         "converge). Check the input values, tighten the root finder, or use cj.HHT."
     )
+    precision_insufficient = (
+        "The working precision cannot resolve this model: at a state the Newton iterations accepted, one Newton "
+        "correction computed in float64 was larger than increment_tol (the model's tangent is too ill-conditioned "
+        "for float32, e.g. hundreds of short elements in one chain). Build the scene in float64."
+    )
 
 
 class SolverError(RuntimeError):
@@ -129,6 +134,11 @@ def _converged(rn, dn, force_scale, tol: float, increment_tol: float):
     under small loads cannot go below eps * stiffness * coordinates), AND increment below ``increment_tol``."""
     roundoff = 100.0 * jnp.finfo(jnp.result_type(rn)).eps
     return ((rn <= tol * force_scale) | (dn <= roundoff)) & (dn <= increment_tol)
+
+
+def _in_float64(model: Model) -> Model:
+    """``model`` with its floating-point leaves cast to float64 (the same, already rounded values)."""
+    return jax.tree.map(lambda a: a.astype(jnp.float64) if eqx.is_inexact_array(a) else a, model)
 
 
 def default_tolerances(dtype, tol: float | None = None, increment_tol: float | None = None) -> tuple[float, float]:
@@ -268,6 +278,18 @@ def _solve_static(
     nominal = 1.0 / steps
     smallest = nominal * 0.5**max_cutbacks * (1.0 - 1e-9)
 
+    check_precision = bool(jnp.finfo(dtype).eps > jnp.finfo(jnp.float64).eps)
+    model64 = _in_float64(model) if check_precision else None
+    zero64 = jnp.zeros((), jnp.float64)
+
+    def float64_correction(x, q, lam):
+        """Scaled size of one float64 Newton correction at the state ``x, q`` (of ``dtype``)."""
+        x64, q64 = x.astype(jnp.float64), q.astype(jnp.float64)
+        q64 = q64 / jnp.linalg.norm(q64, axis=-1, keepdims=True)
+        r, values = assembly.residual_and_tangent(model64, x64, q64, lam.astype(jnp.float64), tangent)
+        du = newton.linear_solver.solve(solver_state, values, -r)
+        return jnp.where(jnp.all(jnp.isfinite(du)), _increment_norm(model64, du), jnp.inf)
+
     def level(carry, target):
         x, q, lam, dlam, ok = carry
 
@@ -292,8 +314,18 @@ def _solve_static(
 
         hist0 = jnp.full((max_iterations + 1,), jnp.nan, dtype)
         init = (x, q, lam, dlam, jnp.asarray(0), ok, jnp.asarray(0), RESULTS.successful, hist0)
+        x_start, q_start, lam_start = x, q, lam
         x, q, lam, dlam, ncut, ok, iters, status, hist = jax.lax.while_loop(sub_cond, sub_body, init)
         reached = ok & (lam >= target)
+        if check_precision:
+            # a level reached below float64 is checked by one Newton correction in float64: its residual test alone
+            # cannot tell an ill-conditioned tangent's useless corrections from convergence (the round-off clause
+            # of _converged accepts tiny increments), the size of the exact correction can
+            dn64 = jax.lax.cond(reached, float64_correction, lambda *_: zero64, x, q, lam)
+            short = reached & ~(dn64 <= increment_tol)  # (NaN or inf: short as well)
+            x, q, lam = jnp.where(short, x_start, x), jnp.where(short, q_start, q), jnp.where(short, lam_start, lam)
+            ok, reached = ok & ~short, reached & ~short
+            status = RESULTS.where(short, RESULTS.precision_insufficient, status)
         status = RESULTS.where(reached | ~ok, status, RESULTS.successful)
         progress.report(progress_meter, jnp.where(ok, target, 1.0))
         return (x, q, lam, dlam, ok), (reached, iters, ncut, hist, status, lam, x, q)
@@ -362,6 +394,9 @@ def solve_static(
       model's length scale, rotations in radians). An increment below ``100 eps`` also counts as converged: the
       residual has then reached its round-off floor. Defaults (``None``): :func:`default_tolerances` of the
       model's dtype (float64: ``tol = 1e-8``, ``increment_tol = 1e-6``; float32: ``1.2e-4`` and ``1.2e-5``).
+      Below float64, each level reached is confirmed by one Newton correction computed in float64 (a float64
+      copy of the model and kernels); a correction above ``increment_tol`` fails the solve with
+      ``precision_insufficient`` (the tangent is too ill-conditioned for the working precision).
     - ``max_iterations``: Newton iterations per attempt.
     - ``line_search_steps``: at most this many regula-falsi steps of Crisfield's energy line search (on
       ``s(alpha) = du . r(x + alpha du)``, used when the full step overshoots by ``s(1) > |s(0)| / 2``). Off (0)
@@ -488,14 +523,37 @@ def _arc_length(
     ds = jax.lax.stop_gradient(jnp.asarray(ds, dtype))  # the path parameter is not differentiated
     ds_min, ds_max = ds * ds_min_factor, ds * ds_max_factor
 
-    def solve_two(x, q, lam, r):
+    def solve_two(x, q, lam, r, model=model):
         values = assembly.tangent_values(model, x, q, lam, tangent)
-        f_ref = assembly.external_force(model, q, jnp.asarray(1.0, dtype))[free]
+        f_ref = assembly.external_force(model, q, jnp.asarray(1.0, x.dtype))[free]
         both = jax.vmap(lambda b: linear_solver.solve(state, values, b))(jnp.stack([-r, f_ref]))
         return both[0], both[1]
 
     def translations(x):
-        return jnp.concatenate([x, jnp.zeros_like(x)], axis=1).reshape(-1)[free] * mask
+        return jnp.concatenate([x, jnp.zeros_like(x)], axis=1).reshape(-1)[free] * mask.astype(x.dtype)
+
+    def corrector(x, q, lam, r, base, lam0, ds_k, model=model):
+        """Newton correction ``(du, dlam)`` of equilibrium + the spherical constraint (Crisfield)."""
+        a, b = solve_two(x, q, lam, r, model)
+        dx = translations(x) - base
+        dl = lam - lam0
+        g = jnp.dot(dx, dx) + psi**2 * dl**2 - ds_k**2
+        dlam = -(g + 2.0 * jnp.dot(dx, a)) / (2.0 * jnp.dot(dx, b) + 2.0 * psi**2 * dl)
+        return a + dlam * b, dlam
+
+    check_precision = bool(jnp.finfo(dtype).eps > jnp.finfo(jnp.float64).eps)
+    model64 = _in_float64(model) if check_precision else None
+    zero64 = jnp.zeros((), jnp.float64)
+
+    def float64_correction(x, q, lam, x0, lam0, ds_k):
+        """Scaled size of one float64 corrector step at the accepted state (see _solve_static)."""
+        f64 = lambda a: a.astype(jnp.float64)  # noqa: E731
+        x, q, lam, lam0, ds_k = f64(x), f64(q), f64(lam), f64(lam0), f64(ds_k)
+        q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+        r = assembly.residual(model64, x, q, lam)
+        du, dlam = corrector(x, q, lam, r, translations(f64(x0)), lam0, ds_k, model64)
+        dn = jnp.maximum(_increment_norm(model64, du), jnp.abs(dlam))
+        return jnp.where(jnp.all(jnp.isfinite(du)) & jnp.isfinite(dlam), dn, jnp.inf)
 
     def attempt(x0, q0, lam0, t_prev, ds_k):
         """Predictor along the tangent (sign from t_prev), then Newton on the residual + spherical constraint."""
@@ -514,12 +572,7 @@ def _arc_length(
 
         def body(c):
             x, q, lam, r, it, _, _ = c
-            a, b = solve_two(x, q, lam, r)
-            dx = translations(x) - base
-            dl = lam - lam0
-            g = jnp.dot(dx, dx) + psi**2 * dl**2 - ds_k**2
-            dlam = -(g + 2.0 * jnp.dot(dx, a)) / (2.0 * jnp.dot(dx, b) + 2.0 * psi**2 * dl)
-            du = a + dlam * b
+            du, dlam = corrector(x, q, lam, r, base, lam0, ds_k)
             bad = ~(jnp.all(jnp.isfinite(du)) & jnp.isfinite(dlam))
             du = jnp.where(bad, jnp.zeros_like(du), du)
             dlam = jnp.where(bad, 0.0, dlam)
@@ -560,6 +613,13 @@ def _arc_length(
         init = (x, q, lam, t_prev, ds_k, jnp.asarray(0), jnp.asarray(False), alive, RESULTS.successful)
         xn, qn, lamn, tn, ds_used, iters, ok, _, status = jax.lax.while_loop(a_cond, a_body, init)
         ok = ok & alive
+        if check_precision:
+            dn64 = jax.lax.cond(ok, float64_correction, lambda *_: zero64, xn, qn, lamn, x, lam, ds_used)
+            short = ok & ~(dn64 <= increment_tol)
+            xn, qn, lamn = jnp.where(short, x, xn), jnp.where(short, q, qn), jnp.where(short, lam, lamn)
+            tn = jnp.where(short, t_prev, tn)
+            ok = ok & ~short
+            status = RESULTS.where(short, RESULTS.precision_insufficient, status)
         # adapt ds to the iteration count, within bounds
         factor = jnp.clip(jnp.sqrt(target_iterations / jnp.maximum(iters, 1).astype(dtype)), 0.5, 2.0)
         ds_new = jnp.where(ok, jnp.clip(ds_used * factor, ds_min, ds_max), ds_used)
@@ -616,7 +676,8 @@ def arc_length(
 
     **Arguments:** ``model``; ``ds`` (initial arc-length increment, model length units); ``max_steps``;
     ``tangent``, ``linear_solver``, ``tol``, ``increment_tol``, ``max_iterations`` as in :func:`solve_static`
-    (the increment norm includes ``|dlam|``); ``max_load_factor`` (stop once ``|lam|`` reaches it); ``throw``.
+    (the increment norm includes ``|dlam|``; below float64 each accepted step is confirmed by one float64
+    corrector step, as in :func:`solve_static`); ``max_load_factor`` (stop once ``|lam|`` reaches it); ``throw``.
 
     **Returns:** an :class:`ArcLengthPath`.
 

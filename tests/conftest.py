@@ -11,6 +11,23 @@ import gc  # noqa: E402
 
 import jax  # noqa: E402
 
+# One persistent compilation cache for the whole test run (JAX's own, what cj.enable_compilation_cache turns on):
+# the xdist workers and the subprocesses of the CLI, README and notebook tests compile many of the same programs,
+# and the memory-map clearing below recompiles some; a program compiled once is then loaded from disk. The first
+# process that loads this file (pytest itself, or xdist's controller) picks a fresh directory and its children
+# inherit it through the environment; a directory given in JAX_COMPILATION_CACHE_DIR is used as it is.
+_OWN_CACHE = None  # the directory this process created (removed at the end of its session)
+if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+    import tempfile  # noqa: E402
+
+    _OWN_CACHE = os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="corojax-tests-jax-cache-")
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.2"  # (children read these at import)
+    os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "-1"
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                  float(os.environ.get("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")))
+jax.config.update("jax_persistent_cache_min_entry_size_bytes",
+                  int(os.environ.get("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")))
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
@@ -70,3 +87,10 @@ def pytest_collection_modifyitems(session, config, items):
     rank = {name: k for k, name in enumerate(_LONG_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: file order kept otherwise
 
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _OWN_CACHE is not None:
+        import shutil  # noqa: PLC0415
+
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)

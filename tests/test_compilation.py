@@ -119,8 +119,11 @@ print("done")
 
 
 def _near_the_limit(guard: str):
+    # without the test run's persistent compilation cache (tests/conftest.py): reading and writing it takes
+    # mappings of its own (measured: the first compile then ran out 995 mappings below the limit)
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "JAX_PERSISTENT_CACHE"))}
     return subprocess.run([sys.executable, "-c", _NEAR_THE_LIMIT, guard, "1000"], capture_output=True, text=True,
-                          timeout=600, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+                          timeout=600, env={**env, "OPENBLAS_NUM_THREADS": "1"})
 
 
 @_linux

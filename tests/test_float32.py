@@ -1,6 +1,8 @@
 """float32 end to end (Scene.build(dtype=jnp.float32)): statics on canonical scenes and a short HHT run, compared
 with float64. Tolerances default to the dtype's round-off (statics.default_tolerances)."""
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -40,16 +42,45 @@ def test_float32_hht_short_run_matches_float64():
     assert err < 1e-2
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured 2026-12-14: where float32 breaks down. A 10 m cantilever of 400 elements (condition number of its "
-    "float64 tangent 1.05e11) reports success after 1 iteration with the tip at 0.24 % of PL^3/3EI: the Newton "
-    "correction from the float32 tangent is nearly zero and the round-off clause of the convergence test accepts "
-    "it (200 elements, condition number 6.6e9: 7e-5 from the closed form). Open defect of issue 8: such a solve "
-    "must fail with a status."))
-def test_float32_ill_conditioned_chain_is_either_right_or_flagged():
-    model = scenes.cantilever_tip_load(n=400).build(dtype=jnp.float32)
+def test_float32_ill_conditioned_chain_is_flagged_and_tiny_loads_still_converge():
+    """Where float32 breaks down (measured 2026-12-14): a 10 m cantilever of 400 elements (condition number of its
+    float64 tangent 1.05e11) used to report success after 1 iteration with the tip at 0.24 % of PL^3/3EI (the
+    float32 corrections are nearly zero and the round-off clause of the convergence test accepted them). Each
+    level reached below float64 is now checked by one float64 Newton correction: this solve fails with
+    ``precision_insufficient`` and keeps the last good state (the reference). The same model under a load 1e-8
+    times smaller, which float32 cannot even represent as a displacement, still converges (its exact correction is
+    below increment_tol). 200 elements (condition number 6.6e9) converge to 7e-5 of the tip (measured)."""
+    scene = scenes.cantilever_tip_load(n=400)
+    model = scene.build(dtype=jnp.float32)
     res = cj.solve_static(model, steps=1, tangent=cj.CRFTangent(), throw=False)
-    EI = 1e7 / 12.0
-    exact = 1e-4 * 3.0 * EI / 10.0**2 * 10.0**3 / (3.0 * EI)
-    tip = float(model.x0[-1, 2] - res.x[-1, 2])
-    assert (not bool(res.success)) or abs(tip / exact - 1.0) < 1e-2
+    assert not bool(res.success)
+    assert res.status == cj.RESULTS.precision_insufficient
+    assert "float64" in res.message
+    assert float(res.load_factor) == 0.0 and not bool(res.converged[0])
+    np.testing.assert_array_equal(np.asarray(res.x), np.asarray(model.x0))
+    assert np.all(np.isfinite(np.asarray(res.x)))
+    with pytest.raises(cj.SolverError, match="working precision"):
+        cj.solve_static(model, steps=1, tangent=cj.CRFTangent())
+    tiny = eqx.tree_at(lambda m: m.force, model, model.force * 1e-8)
+    res_tiny = cj.solve_static(tiny, steps=1, tangent=cj.CRFTangent(), throw=False)
+    assert bool(res_tiny.success), res_tiny.message
+    assert np.all(np.isfinite(np.asarray(res_tiny.x)))
+
+
+def test_float32_arc_length_rejects_a_state_that_float64_does_not_confirm(monkeypatch):
+    """The same float64 check guards each arc-length step. The 400-element chain does not reach it (its float32
+    corrector fails to converge, an honest newton_failed), so the check is made to disagree: its float64 copy of
+    the model carries twice the load, so no float32 step is the float64 equilibrium. Every step is refused with
+    precision_insufficient and the reference state kept; the unpatched solve takes its steps."""
+    from corojax import statics  # noqa: PLC0415
+
+    model = scenes.cantilever_tip_load(n=3).build(dtype=jnp.float32)
+    good = cj.arc_length(model, 1e-3, max_steps=2, tangent=cj.CRFTangent(), throw=False)
+    assert bool(good.success) and int(good.n_steps) == 2
+    real = statics._in_float64
+    monkeypatch.setattr(statics, "_in_float64", lambda m: eqx.tree_at(lambda m: m.force, real(m), 2.0 * real(m).force))
+    jax.clear_caches()  # trace again with the patched check
+    bad = cj.arc_length(model, 1e-3, max_steps=2, tangent=cj.CRFTangent(), throw=False)
+    assert bad.status == cj.RESULTS.precision_insufficient and int(bad.n_steps) == 0
+    np.testing.assert_array_equal(np.asarray(bad.x[-1]), np.asarray(model.x0))
+    np.testing.assert_array_equal(np.asarray(bad.load_factor), 0.0)

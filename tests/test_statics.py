@@ -30,28 +30,32 @@ def relative_residuals(res, level):
     return h[np.isfinite(h)]
 
 
-@pytest.mark.parametrize("turns", [0.25, 0.5, 0.75, 1.0, 2.0])
 @pytest.mark.parametrize("tangent", TANGENTS, ids=lambda t: type(t).__name__)
-def test_cantilever_end_moment_closed_form(turns, tangent):
+def test_cantilever_end_moment_closed_form(tangent):
+    """Roll-up under an end moment of 2 turns in 16 load steps (1/8 turn each): the converged level k is the
+    closed-form solution for k/8 turns; checked at 0.25, 0.5, 0.75, 1 and 2 turns (one compiled solve per
+    tangent; each level is the solve a scene of k/8 turns in k steps makes)."""
     n, L = 10, 1.0
-    model = scenes.cantilever_end_moment(n, turns=turns, length=L).build()
-    steps = int(np.ceil(8 * turns))
-    res = cj.solve_static(model, steps=steps, tangent=tangent, max_iterations=40)
-    expected = scenes.cantilever_end_moment_solution(n, turns, L)
-    np.testing.assert_allclose(np.asarray(res.x), expected, atol=1e-8 * L)
-    # the continuous circle, within the chord error of the polygon
-    R = L / (2 * np.pi * turns)
-    phi = 2 * np.pi * turns
-    circle_tip = np.array([R * np.sin(phi), 0.0, R * (1 - np.cos(phi))])
-    assert np.linalg.norm(np.asarray(res.x[-1]) - circle_tip) < 0.02 * L
-    print(f"\n{type(tangent).__name__} turns={turns}: Newton iterations per load step {np.asarray(res.iterations).tolist()}")
-    if isinstance(tangent, cj.AutodiffTangent):
-        seq = relative_residuals(res, -1) / np.linalg.norm(np.asarray(model.moment))
-        print("  relative residuals of the last step:", " ".join(f"{v:.1e}" for v in seq))
-        # quadratic convergence: e_{k+1} <= C e_k^2 once e_k < 1e-2 (the last value sits at the round-off floor)
-        pairs = [(a, b) for a, b in zip(seq[:-2], seq[1:-1]) if a < 1e-2]
-        assert pairs, seq
-        assert all(b <= 10.0 * a**2 for a, b in pairs), seq
+    model = scenes.cantilever_end_moment(n, turns=2.0, length=L).build()
+    res = cj.solve_static(model, steps=16, tangent=tangent, max_iterations=40)
+    assert bool(res.success)
+    print(f"\n{type(tangent).__name__}: Newton iterations per load step {np.asarray(res.iterations).tolist()}")
+    for turns in (0.25, 0.5, 0.75, 1.0, 2.0):
+        level = int(8 * turns) - 1
+        x = np.asarray(res.path.x[level])
+        np.testing.assert_allclose(x, scenes.cantilever_end_moment_solution(n, turns, L), atol=1e-8 * L)
+        # the continuous circle, within the chord error of the polygon
+        R = L / (2 * np.pi * turns)
+        phi = 2 * np.pi * turns
+        circle_tip = np.array([R * np.sin(phi), 0.0, R * (1 - np.cos(phi))])
+        assert np.linalg.norm(x[-1] - circle_tip) < 0.02 * L
+        if isinstance(tangent, cj.AutodiffTangent):
+            seq = relative_residuals(res, level) / np.linalg.norm(np.asarray(model.moment))
+            print(f"  turns={turns}: relative residuals of the level", " ".join(f"{v:.1e}" for v in seq))
+            # quadratic convergence: e_{k+1} <= C e_k^2 once e_k < 1e-2 (the last value sits at the round-off floor)
+            pairs = [(a, b) for a, b in zip(seq[:-2], seq[1:-1]) if a < 1e-2]
+            assert pairs, seq
+            assert all(b <= 10.0 * a**2 for a, b in pairs), seq
 
 
 @pytest.mark.parametrize("n", [8, 16])
