@@ -17,8 +17,6 @@ then ``os.replace``, so a reader never sees a half-written file.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import equinox as eqx
@@ -28,6 +26,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import rotations as rot
+from ._atomic import atomic_write
 from .model import Model
 
 __all__ = ["write_vtk", "write_pvd", "read_mesh", "to_meshio", "CELL_NAMES"]
@@ -93,20 +92,6 @@ def to_meshio(model: Model, x: Float[Array, "nodes 3"] | None = None, q: Float[A
     )
 
 
-def _atomic_write(path: Path, write) -> None:
-    """``write(tmp_path)`` to a temporary file next to ``path`` (same suffix), then move it onto ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-
-
 def write_vtk(path, model: Model, result=None) -> Path:
     """Write the model at ``result``'s final state (anything with ``x`` ``(n, 3)`` and ``q`` ``(n, 4)``, e.g. a
     :class:`~corojax.StaticResult`; default: the reference state) as one VTK file (``.vtu`` unless the suffix
@@ -125,7 +110,7 @@ def write_vtk(path, model: Model, result=None) -> Path:
             f" {jnp.shape(x)} and {jnp.shape(q)} (pass one state, not a path)"
         )
     mesh = to_meshio(model, x, q)
-    _atomic_write(path, lambda tmp: meshio.write(tmp, mesh))
+    atomic_write(path, lambda tmp: meshio.write(tmp, mesh))
     return path
 
 
@@ -154,7 +139,7 @@ def write_pvd(path, model: Model, series) -> Path:
         + entries
         + ["  </Collection>", "</VTKFile>", ""]
     )
-    _atomic_write(path, lambda tmp: Path(tmp).write_text(text))
+    atomic_write(path, lambda tmp: Path(tmp).write_text(text))
     return path
 
 

@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -25,6 +23,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ._atomic import atomic_write
 from .dynamics import Trajectory
 from .statics import RESULTS, ArcLengthPath, StaticPath, StaticResult
 
@@ -83,21 +82,6 @@ def _unflatten(layout, prefix: str, arrays, where: str):
     return obj
 
 
-def _atomic_write(path: Path, write) -> None:
-    """Call ``write(file)`` on a temporary file next to ``path``, flush it to disk, then rename it to ``path``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _summary(result) -> dict:
     status = np.asarray(result.status._value)
     out = {"format_version": FORMAT_VERSION, "kind": type(result).__name__}
@@ -125,8 +109,8 @@ def save(path, result, *, metadata: dict | None = None) -> None:
     if metadata is not None:
         summary["metadata"] = metadata
     summary_text = json.dumps(summary, indent=2, allow_nan=False, default=float)
-    _atomic_write(path, lambda f: np.savez(f, **arrays, **{_LAYOUT: np.asarray(layout_text)}))
-    _atomic_write(path.with_suffix(".json"), lambda f: f.write(summary_text.encode()))
+    atomic_write(path, lambda tmp: np.savez(tmp, **arrays, **{_LAYOUT: np.asarray(layout_text)}))
+    atomic_write(path.with_suffix(".json"), lambda tmp: Path(tmp).write_bytes(summary_text.encode()))
 
 
 def load(path):

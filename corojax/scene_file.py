@@ -83,10 +83,12 @@ import math
 import os
 import re
 import tomllib
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._atomic import atomic_write
 from .model import DOF_NAMES
 from .sections import BeamSection
 
@@ -543,7 +545,4 @@ def dumps(scene, analysis: dict | None = None) -> str:
 def write(scene, path: str | os.PathLike, analysis: dict | None = None) -> None:
     """Write ``scene`` (and an analysis table) to ``path`` atomically (temporary file, then rename)."""
     text = dumps(scene, analysis)
-    tmp = f"{os.fspath(path)}.tmp{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))

@@ -133,3 +133,23 @@ def test_pickled_arrays_are_refused(tmp_path):
         results.load(tmp_path / "obj.npz")
     with pytest.raises(ValueError, match="must end in .npz"):
         results.save(tmp_path / "r.pkl", _static_result())
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX file modes")
+def test_written_files_get_the_usual_mode_and_replaced_ones_keep_theirs(tmp_path):
+    """Atomic writes go through mkstemp, whose files are 0o600: a new results, VTK or scene file gets what open()
+    would give it (0o666 less the umask), a replaced one keeps its mode."""
+    old = os.umask(0o022)
+    try:
+        model = cj.scenes.cantilever_tip_load(n=2).build()
+        written = [tmp_path / "r.npz", tmp_path / "r.json", cj.io.write_vtk(tmp_path / "m.vtu", model)]
+        results.save(tmp_path / "r.npz", _static_result())
+        cj.scene_file.write(cj.scenes.cantilever_tip_load(n=2), tmp_path / "s.toml")
+        written.append(tmp_path / "s.toml")
+        assert {oct(p.stat().st_mode & 0o777) for p in written} == {oct(0o644)}
+        os.chmod(tmp_path / "r.npz", 0o640)
+        results.save(tmp_path / "r.npz", _static_result(steps=5))
+        assert (tmp_path / "r.npz").stat().st_mode & 0o777 == 0o640
+        assert sorted(os.listdir(tmp_path)) == ["m.vtu", "r.json", "r.npz", "s.toml"]
+    finally:
+        os.umask(old)
