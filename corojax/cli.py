@@ -44,6 +44,7 @@ def _static_report(label: str, model, result, steps: int, tangent: str, tip: int
         "free_dofs": model.dofs.n_free,
         "steps": steps,
         "tangent": tangent,
+        "kinematics": model.kinematics,
         "success": bool(result.success),
         "message": result.message,
         "load_factor": float(result.load_factor),
@@ -161,7 +162,8 @@ def _integrate(model, t_end: float, dt: float, alpha: float, mass: str, damping=
 
     meter = cj.NoProgressMeter() if meter is None else meter
     mass_model = cj.ConsistentMass() if mass == "consistent" else cj.LumpedMass()
-    settings = {"t_end": t_end, "dt": dt, "integrator": f"HHT(alpha={alpha})", "mass": mass}
+    settings = {"t_end": t_end, "dt": dt, "integrator": f"HHT(alpha={alpha})", "mass": mass,
+                "kinematics": model.kinematics}
     run = lambda: cj.simulate(  # noqa: E731
         model, t_end, dt, integrator=cj.HHT(alpha=alpha), mass=mass_model, damping=damping, save_every=save_every,
         throw=False, progress_meter=meter,
@@ -180,7 +182,7 @@ def _run(args) -> int:
             return _run_file(args)
         raise ValueError(f"unknown scene {args.scene!r}: give a canonical scene ({', '.join(sorted(scenes.CANONICAL))}) or a .toml file")
     kwargs = {} if args.elements is None else {"n": args.elements}
-    model = scenes.CANONICAL[args.scene](**kwargs).build()
+    model = scenes.CANONICAL[args.scene](**kwargs).build(kinematics=args.kinematics or "corotational")
     steps = 10 if args.steps is None else args.steps
     tangent = args.tangent or "autodiff"
     result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False,
@@ -196,7 +198,9 @@ def _run_file(args) -> int:
     scene = cj.Scene.from_toml(args.scene)
     analysis = dict(scene.analysis)
     label = analysis.pop("title", args.scene)
-    model = scene.build()
+    kinematics = analysis.pop("kinematics", "corotational") if args.kinematics is None else args.kinematics
+    analysis.pop("kinematics", None)
+    model = scene.build(kinematics=kinematics)
     tip = analysis.pop("report", model.n_nodes - 1)
     kind = analysis.pop("type")
     if kind == "dynamic":
@@ -258,7 +262,7 @@ def _simulate(args) -> int:
     t_end = args.t_end if args.t_end is not None else t_end
     dt = args.dt if args.dt is not None else dt
     kwargs = {} if args.elements is None else {"n": args.elements}
-    model = factory(**kwargs).build()
+    model = factory(**kwargs).build(kinematics=args.kinematics)
     settings, traj, seconds = _integrate(model, t_end, dt, args.alpha, args.mass, meter=_meter(args))
     return _dynamic_report(args.scene, model, traj, settings, model.n_nodes - 1, seconds, args)
 
@@ -298,6 +302,8 @@ def main(argv=None) -> int:
     run.add_argument("--elements", type=int, default=None, help="number of elements (canonical scenes)")
     run.add_argument("--steps", type=int, default=None, help="load steps (default 10, or the file's)")
     run.add_argument("--tangent", choices=["autodiff", "crf", "symmetric"], default=None, help="default autodiff")
+    run.add_argument("--kinematics", choices=["corotational", "linear"], default=None,
+                     help="default corotational (or the file's); linear: small rotations only")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the deformed shape")
     run.add_argument("--progress", action="store_true", help="show the load levels done on stderr (default: when"
@@ -311,6 +317,8 @@ def main(argv=None) -> int:
     sim.add_argument("--dt", type=float, default=None, help="time step in s (scene default if omitted)")
     sim.add_argument("--alpha", type=float, default=-0.1, help="HHT alpha in [-1/3, 0]")
     sim.add_argument("--mass", choices=["consistent", "lumped"], default="consistent")
+    sim.add_argument("--kinematics", choices=["corotational", "linear"], default="corotational",
+                     help="linear: small rotations only")
     sim.add_argument("--json", action="store_true", help="print a JSON summary")
     sim.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the tip path and the energies")
     sim.add_argument("--vtk", metavar="FILE", default=None, help="write the saved states as a ParaView .pvd series")

@@ -63,6 +63,7 @@ force = [1.0e3, 0.0, 0.0]
 [analysis]                             # what `corojax run FILE` does
 type = "static"                        # static: steps, tangent (autodiff | crf | symmetric), tol, max_iterations
 report = "left[-1]"                    # node whose displacement is summarized (default: the last node)
+kinematics = "corotational"            # or "linear" (small rotations), any type: Scene.build(kinematics=...)
 # type = "arc_length": ds, max_steps, tangent      type = "dynamic": t_end, dt, alpha, mass (consistent | lumped),
 # damping = {mass = a0, stiffness = a1} (Rayleigh), save_every
 ```
@@ -406,7 +407,9 @@ def _analysis(table: Any) -> dict:
     if kind not in ANALYSES:
         raise ValueError(f"[analysis] type must be one of {', '.join(ANALYSES)}, got {kind!r}")
     _check_keys(table, f"[analysis] ({kind})", {"t_end", "dt"} if kind == "dynamic" else ({"ds"} if kind == "arc_length" else set()),
-                ANALYSES[kind] | {"type", "report"})
+                ANALYSES[kind] | {"type", "report", "kinematics"})
+    if table.get("kinematics", "corotational") not in ("corotational", "linear"):
+        raise ValueError(f"[analysis] kinematics must be \"corotational\" or \"linear\", got {table['kinematics']!r}")
     if kind == "dynamic" and "damping" in table:
         _check_keys(table["damping"], "[analysis] damping", set(), {"mass", "stiffness"})
     return {"type": kind, **{k: v for k, v in table.items() if k != "type"}}

@@ -112,3 +112,53 @@ def test_bad_scene_files_exit_2_with_one_line(tmp_path, capsys):
         assert cli.main(["run", str(path)]) == 2
         err = capsys.readouterr().err
         assert expect in err and err.count("\n") == 1, err
+
+
+def test_linear_kinematics_from_the_command_line_and_scene_files(tmp_path, capsys):
+    """`--kinematics linear` and `[analysis] kinematics = "linear"`: the linear solve of the tip-loaded cantilever
+    is PL^3/3EI to round-off (the co-rotational one differs by the geometric nonlinearity, O(delta/L)^2); the flag
+    overrides the file; a bad value is a one-line error."""
+    E, I, L = 1.0e7, 1.0 / 12.0, 10.0
+    exact = 1e-4 * L  # the scene's default load P = 3e-4 EI / L^2
+    assert cli.main(["run", "cantilever-tip-load", "--steps", "1", "--kinematics", "linear", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["kinematics"] == "linear" and out["success"]
+    assert abs(-out["tip_displacement"][2] / exact - 1.0) < 1e-10
+    scene = tmp_path / "tip.toml"
+    scene.write_text(f"""
+[sections.s]
+E = {E}
+G = {E / 2.6}
+A = 1.0
+Iy = {I}
+Iz = {I}
+J = 0.14
+[[lines]]
+name = "beam"
+start = [0.0, 0.0, 0.0]
+end = [{L}, 0.0, 0.0]
+n = 4
+section = "s"
+up = [0.0, 0.0, 1.0]
+[[supports]]
+node = "beam[0]"
+dofs = "all"
+[[loads]]
+node = "beam[-1]"
+force = [0.0, 0.0, {-3e-4 * E * I / L**2}]
+[analysis]
+type = "static"
+steps = 1
+kinematics = "linear"
+""")
+    assert cli.main(["run", str(scene), "--json"]) == 0
+    linear = json.loads(capsys.readouterr().out)
+    assert linear["kinematics"] == "linear" and abs(-linear["tip_displacement"][2] / exact - 1.0) < 1e-10
+    assert cli.main(["run", str(scene), "--json", "--kinematics", "corotational"]) == 0
+    corotational = json.loads(capsys.readouterr().out)
+    assert corotational["kinematics"] == "corotational"
+    assert 1e-12 < abs(-corotational["tip_displacement"][2] / exact - 1.0) < 1e-6
+    scene.write_text(scene.read_text().replace('kinematics = "linear"', 'kinematics = "rigid"'))
+    assert cli.main(["run", str(scene)]) == 2
+    err = capsys.readouterr().err
+    assert "kinematics" in err and err.count("\n") == 1, err
