@@ -404,7 +404,10 @@ def solve_static(
       iteration of a large load step typically overshoots in the axial dofs and then converges quadratically
       (measured: end-moment roll-up 8 vs 12 iterations per step; 45-degree bend in 4 steps 6 per step vs
       153, 67, 44, 12 with the line search, ``tests/test_statics.py``). It is there for problems where full steps
-      diverge; it has not been shown to help any canonical scene.
+      diverge, and it can cut the load steps needed (measured 2026-12-14, quarter-circle end moment of 100
+      elements, ``max_cutbacks=0``, 8 line-search steps: 1 load step, 20 iterations; without it 1, 2 and 4 equal
+      steps fail and 11 are needed), or hurt (1000 elements: 5 to 7 steps fail at the first level with it, 8
+      steps converge without it).
     - ``progress_meter``: :class:`~corojax.TextProgressMeter` or :class:`~corojax.TqdmProgressMeter` to show the
       load levels done (one host call per level); default :class:`~corojax.NoProgressMeter`.
     - ``throw``: raise :class:`SolverError` (carrying the result) when the solve fails; with ``False`` the
