@@ -88,7 +88,6 @@ def pytest_collection_modifyitems(session, config, items):
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: file order kept otherwise
 
 
-
 def pytest_sessionfinish(session, exitstatus):
     if _OWN_CACHE is not None:
         import shutil  # noqa: PLC0415

@@ -50,8 +50,7 @@ def test_float32_ill_conditioned_chain_is_flagged_and_tiny_loads_still_converge(
     ``precision_insufficient`` and keeps the last good state (the reference). The same model under a load 1e-8
     times smaller, which float32 cannot even represent as a displacement, still converges (its exact correction is
     below increment_tol). 200 elements (condition number 6.6e9) converge to 7e-5 of the tip (measured)."""
-    scene = scenes.cantilever_tip_load(n=400)
-    model = scene.build(dtype=jnp.float32)
+    model = scenes.cantilever_tip_load(n=400).build(dtype=jnp.float32)
     res = cj.solve_static(model, steps=1, tangent=cj.CRFTangent(), throw=False)
     assert not bool(res.success)
     assert res.status == cj.RESULTS.precision_insufficient
@@ -70,8 +69,9 @@ def test_float32_ill_conditioned_chain_is_flagged_and_tiny_loads_still_converge(
 def test_float32_arc_length_rejects_a_state_that_float64_does_not_confirm(monkeypatch):
     """The same float64 check guards each arc-length step. The 400-element chain does not reach it (its float32
     corrector fails to converge, an honest newton_failed), so the check is made to disagree: its float64 copy of
-    the model carries twice the load, so no float32 step is the float64 equilibrium. Every step is refused with
-    precision_insufficient and the reference state kept; the unpatched solve takes its steps."""
+    the model carries twice the load, so no float32 step is the float64 equilibrium. The first step is refused with
+    precision_insufficient, the path stops there and keeps the reference state; the unpatched solve takes its
+    steps."""
     from corojax import statics  # noqa: PLC0415
 
     model = scenes.cantilever_tip_load(n=3).build(dtype=jnp.float32)
@@ -80,7 +80,10 @@ def test_float32_arc_length_rejects_a_state_that_float64_does_not_confirm(monkey
     real = statics._in_float64
     monkeypatch.setattr(statics, "_in_float64", lambda m: eqx.tree_at(lambda m: m.force, real(m), 2.0 * real(m).force))
     jax.clear_caches()  # trace again with the patched check
-    bad = cj.arc_length(model, 1e-3, max_steps=2, tangent=cj.CRFTangent(), throw=False)
+    try:
+        bad = cj.arc_length(model, 1e-3, max_steps=2, tangent=cj.CRFTangent(), throw=False)
+    finally:
+        jax.clear_caches()  # no later test may find the patched program
     assert bad.status == cj.RESULTS.precision_insufficient and int(bad.n_steps) == 0
     np.testing.assert_array_equal(np.asarray(bad.x[-1]), np.asarray(model.x0))
     np.testing.assert_array_equal(np.asarray(bad.load_factor), 0.0)
