@@ -67,6 +67,9 @@ _LONG_FIRST = (
 #   test_compilation.py::test_without_the_guard_xla_crashes_near_the_memory_map_limit (the guard's counter-check)
 #   test_linalg_banded.py: solve_static with Banded, vmap vs a Python loop, the bend_45 tangent, the checkpointed scan,
 #   the traced pattern (the random-matrix, refusal, singular, grad/jvp and a jitted vmap check stay)
+#   2026-12-14 (tenth session, CI time): test_notebooks.py::test_notebook_runs[parameter_identification] and
+#   [speed_vs_accuracy], test_gradients.py::test_support_position_and_arc_length_row_gradients,
+#   test_linalg_banded.py::test_zero_pivots_and_singular_matrices_give_nan
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

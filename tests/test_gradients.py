@@ -197,6 +197,7 @@ def _cantilever(theta, load):
     return sc
 
 
+@pytest.mark.slow  # jacfwd + jacrev of arc_length under jit: ~120 s on the loaded 2-core machine (CI time)
 def test_support_position_and_arc_length_row_gradients():
     """Arc-length rows are differentiated at their own, fixed load factor, with respect to E and to the position of
     the clamped support (which carries the whole beam along): jacfwd and jacrev of the tip of a path row equal

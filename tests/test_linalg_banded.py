@@ -212,6 +212,8 @@ def test_zero_pivots_and_singular_matrices_give_nan():
     S = la.Banded()
     state = S.init(pattern)
     b = jnp.ones(60)
+    # one compiled program per direction for the five same-shape cases (eager calls compiled each one: ~55 s)
+    solve, solve_transpose = eqx.filter_jit(S.solve), eqx.filter_jit(S.solve_transpose)
     cases = {
         "zero row and column": jnp.where((pattern.rows == 5) | (pattern.cols == 5), 0.0, values),
         "all zero": jnp.zeros_like(values),
@@ -220,8 +222,8 @@ def test_zero_pivots_and_singular_matrices_give_nan():
         "free-free rotated chain": assemble(60, shift=0.0)[1],
     }
     for name, v in cases.items():
-        assert not bool(jnp.all(jnp.isfinite(S.solve(state, v, b)))), name
-        assert not bool(jnp.all(jnp.isfinite(S.solve_transpose(state, v, b)))), name
+        assert not bool(jnp.all(jnp.isfinite(solve(state, v, b)))), name
+        assert not bool(jnp.all(jnp.isfinite(solve_transpose(state, v, b)))), name
     # a regular matrix that needs row exchanges (zero first pivot): no pivoting, so NaN, never garbage
     n = 40
     a = 4.0 * np.eye(n) + np.eye(n, k=1) + np.eye(n, k=-1)

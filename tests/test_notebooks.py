@@ -7,9 +7,13 @@ import pathlib
 import pytest
 
 NOTEBOOKS = sorted((pathlib.Path(__file__).parents[1] / "notebooks").glob("*.ipynb"))
+# the two longest (100 s and 72 s on the loaded 2-core machine, 2026-12-14) run with `pytest -m slow` (CI time)
+_SLOW = {"parameter_identification", "speed_vs_accuracy"}
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+@pytest.mark.parametrize(
+    "path", [pytest.param(p, marks=pytest.mark.slow) if p.stem in _SLOW else p for p in NOTEBOOKS], ids=lambda p: p.stem
+)
 def test_notebook_runs(path, monkeypatch):
     import matplotlib
 
