@@ -198,9 +198,8 @@ def _run_file(args) -> int:
     scene = cj.Scene.from_toml(args.scene)
     analysis = dict(scene.analysis)
     label = analysis.pop("title", args.scene)
-    kinematics = analysis.pop("kinematics", "corotational") if args.kinematics is None else args.kinematics
-    analysis.pop("kinematics", None)
-    model = scene.build(kinematics=kinematics)
+    file_kinematics = analysis.pop("kinematics", "corotational")
+    model = scene.build(kinematics=args.kinematics or file_kinematics)
     tip = analysis.pop("report", model.n_nodes - 1)
     kind = analysis.pop("type")
     if kind == "dynamic":
@@ -293,6 +292,7 @@ def _info(args) -> int:
 
 
 def main(argv=None) -> int:
+    from corojax.model import KINEMATICS
     from corojax.scenes import CANONICAL, DYNAMIC
 
     parser = argparse.ArgumentParser(prog="corojax", description="Differentiable co-rotational FE in JAX")
@@ -302,7 +302,7 @@ def main(argv=None) -> int:
     run.add_argument("--elements", type=int, default=None, help="number of elements (canonical scenes)")
     run.add_argument("--steps", type=int, default=None, help="load steps (default 10, or the file's)")
     run.add_argument("--tangent", choices=["autodiff", "crf", "symmetric"], default=None, help="default autodiff")
-    run.add_argument("--kinematics", choices=["corotational", "linear"], default=None,
+    run.add_argument("--kinematics", choices=KINEMATICS, default=None,
                      help="default corotational (or the file's); linear: small rotations only")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the deformed shape")
@@ -317,7 +317,7 @@ def main(argv=None) -> int:
     sim.add_argument("--dt", type=float, default=None, help="time step in s (scene default if omitted)")
     sim.add_argument("--alpha", type=float, default=-0.1, help="HHT alpha in [-1/3, 0]")
     sim.add_argument("--mass", choices=["consistent", "lumped"], default="consistent")
-    sim.add_argument("--kinematics", choices=["corotational", "linear"], default="corotational",
+    sim.add_argument("--kinematics", choices=KINEMATICS, default="corotational",
                      help="linear: small rotations only")
     sim.add_argument("--json", action="store_true", help="print a JSON summary")
     sim.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the tip path and the energies")

@@ -90,7 +90,7 @@ from typing import Any
 import numpy as np
 
 from ._atomic import atomic_write
-from .model import DOF_NAMES
+from .model import DOF_NAMES, KINEMATICS
 from .sections import BeamSection
 
 __all__ = ["read", "write", "dumps", "ANALYSES"]
@@ -408,8 +408,9 @@ def _analysis(table: Any) -> dict:
         raise ValueError(f"[analysis] type must be one of {', '.join(ANALYSES)}, got {kind!r}")
     _check_keys(table, f"[analysis] ({kind})", {"t_end", "dt"} if kind == "dynamic" else ({"ds"} if kind == "arc_length" else set()),
                 ANALYSES[kind] | {"type", "report", "kinematics"})
-    if table.get("kinematics", "corotational") not in ("corotational", "linear"):
-        raise ValueError(f"[analysis] kinematics must be \"corotational\" or \"linear\", got {table['kinematics']!r}")
+    if table.get("kinematics", "corotational") not in KINEMATICS:
+        raise ValueError(f"[analysis] kinematics must be one of {', '.join(map(repr, KINEMATICS))}, "
+                         f"got {table['kinematics']!r}")
     if kind == "dynamic" and "damping" in table:
         _check_keys(table["damping"], "[analysis] damping", set(), {"mass", "stiffness"})
     return {"type": kind, **{k: v for k, v in table.items() if k != "type"}}

@@ -136,9 +136,20 @@ def _converged(rn, dn, force_scale, tol: float, increment_tol: float):
     return ((rn <= tol * force_scale) | (dn <= roundoff)) & (dn <= increment_tol)
 
 
-def _in_float64(model: Model) -> Model:
-    """``model`` with its floating-point leaves cast to float64 (the same, already rounded values)."""
-    return jax.tree.map(lambda a: a.astype(jnp.float64) if eqx.is_inexact_array(a) else a, model)
+def _in_float64(tree):
+    """``tree`` (a model, a state) with its floating-point leaves cast to float64 (the same, already rounded values)."""
+    return jax.tree.map(lambda a: a.astype(jnp.float64) if eqx.is_inexact_array(a) else a, tree)
+
+
+def _precision_check_model(model: Model) -> Model | None:
+    """The float64 copy of a model below float64 that its solves confirm their levels with; None for float64."""
+    return _in_float64(model) if jnp.finfo(model.dtype).eps > jnp.finfo(jnp.float64).eps else None
+
+
+def _state_in_float64(x, q):
+    """A state of a below-float64 solve in float64, its quaternions renormalized at float64 round-off."""
+    x, q = _in_float64((x, q))
+    return x, q / jnp.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def default_tolerances(dtype, tol: float | None = None, increment_tol: float | None = None) -> tuple[float, float]:
@@ -278,14 +289,11 @@ def _solve_static(
     nominal = 1.0 / steps
     smallest = nominal * 0.5**max_cutbacks * (1.0 - 1e-9)
 
-    check_precision = bool(jnp.finfo(dtype).eps > jnp.finfo(jnp.float64).eps)
-    model64 = _in_float64(model) if check_precision else None
-    zero64 = jnp.zeros((), jnp.float64)
+    model64 = _precision_check_model(model)
 
     def float64_correction(x, q, lam):
         """Scaled size of one float64 Newton correction at the state ``x, q`` (of ``dtype``)."""
-        x64, q64 = x.astype(jnp.float64), q.astype(jnp.float64)
-        q64 = q64 / jnp.linalg.norm(q64, axis=-1, keepdims=True)
+        x64, q64 = _state_in_float64(x, q)
         r, values = assembly.residual_and_tangent(model64, x64, q64, lam.astype(jnp.float64), tangent)
         du = newton.linear_solver.solve(solver_state, values, -r)
         return jnp.where(jnp.all(jnp.isfinite(du)), _increment_norm(model64, du), jnp.inf)
@@ -317,11 +325,11 @@ def _solve_static(
         x_start, q_start, lam_start = x, q, lam
         x, q, lam, dlam, ncut, ok, iters, status, hist = jax.lax.while_loop(sub_cond, sub_body, init)
         reached = ok & (lam >= target)
-        if check_precision:
+        if model64 is not None:
             # a level reached below float64 is checked by one Newton correction in float64: its residual test alone
             # cannot tell an ill-conditioned tangent's useless corrections from convergence (the round-off clause
             # of _converged accepts tiny increments), the size of the exact correction can
-            dn64 = jax.lax.cond(reached, float64_correction, lambda *_: zero64, x, q, lam)
+            dn64 = jax.lax.cond(reached, float64_correction, lambda *_: jnp.zeros((), jnp.float64), x, q, lam)
             short = reached & ~(dn64 <= increment_tol)  # (NaN or inf: short as well)
             x, q, lam = jnp.where(short, x_start, x), jnp.where(short, q_start, q), jnp.where(short, lam_start, lam)
             ok, reached = ok & ~short, reached & ~short
@@ -544,17 +552,14 @@ def _arc_length(
         dlam = -(g + 2.0 * jnp.dot(dx, a)) / (2.0 * jnp.dot(dx, b) + 2.0 * psi**2 * dl)
         return a + dlam * b, dlam
 
-    check_precision = bool(jnp.finfo(dtype).eps > jnp.finfo(jnp.float64).eps)
-    model64 = _in_float64(model) if check_precision else None
-    zero64 = jnp.zeros((), jnp.float64)
+    model64 = _precision_check_model(model)
 
     def float64_correction(x, q, lam, x0, lam0, ds_k):
         """Scaled size of one float64 corrector step at the accepted state (see _solve_static)."""
-        f64 = lambda a: a.astype(jnp.float64)  # noqa: E731
-        x, q, lam, lam0, ds_k = f64(x), f64(q), f64(lam), f64(lam0), f64(ds_k)
-        q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+        x, q = _state_in_float64(x, q)
+        lam, x0, lam0, ds_k = _in_float64((lam, x0, lam0, ds_k))
         r = assembly.residual(model64, x, q, lam)
-        du, dlam = corrector(x, q, lam, r, translations(f64(x0)), lam0, ds_k, model64)
+        du, dlam = corrector(x, q, lam, r, translations(x0), lam0, ds_k, model64)
         dn = jnp.maximum(_increment_norm(model64, du), jnp.abs(dlam))
         return jnp.where(jnp.all(jnp.isfinite(du)) & jnp.isfinite(dlam), dn, jnp.inf)
 
@@ -616,8 +621,9 @@ def _arc_length(
         init = (x, q, lam, t_prev, ds_k, jnp.asarray(0), jnp.asarray(False), alive, RESULTS.successful)
         xn, qn, lamn, tn, ds_used, iters, ok, _, status = jax.lax.while_loop(a_cond, a_body, init)
         ok = ok & alive
-        if check_precision:
-            dn64 = jax.lax.cond(ok, float64_correction, lambda *_: zero64, xn, qn, lamn, x, lam, ds_used)
+        if model64 is not None:
+            dn64 = jax.lax.cond(ok, float64_correction, lambda *_: jnp.zeros((), jnp.float64), xn, qn, lamn, x, lam,
+                                ds_used)
             short = ok & ~(dn64 <= increment_tol)
             xn, qn, lamn = jnp.where(short, x, xn), jnp.where(short, q, qn), jnp.where(short, lam, lamn)
             tn = jnp.where(short, t_prev, tn)

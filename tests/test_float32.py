@@ -77,8 +77,9 @@ def test_float32_arc_length_rejects_a_state_that_float64_does_not_confirm(monkey
     model = scenes.cantilever_tip_load(n=3).build(dtype=jnp.float32)
     good = cj.arc_length(model, 1e-3, max_steps=2, tangent=cj.CRFTangent(), throw=False)
     assert bool(good.success) and int(good.n_steps) == 2
-    real = statics._in_float64
-    monkeypatch.setattr(statics, "_in_float64", lambda m: eqx.tree_at(lambda m: m.force, real(m), 2.0 * real(m).force))
+    real = statics._precision_check_model
+    monkeypatch.setattr(statics, "_precision_check_model",
+                        lambda m: eqx.tree_at(lambda m: m.force, real(m), 2.0 * real(m).force))
     jax.clear_caches()  # trace again with the patched check
     try:
         bad = cj.arc_length(model, 1e-3, max_steps=2, tangent=cj.CRFTangent(), throw=False)
