@@ -32,14 +32,12 @@ Load steps. For each code the smallest number N of equal load steps that converg
 (1, 2, 3, 5, 10, 20, 50, 100, 200, 500), then bisected between the last failure and the first success (an N
 between them can fail again: convergence need not be monotone in N; the reported N converged, the N - 1 below it
 failed where ``bisected`` is true). corojax's equal-step mode is ``solve_static(steps=N, max_cutbacks=0)`` (no
-load-increment halving, the same rule as ``LoadControl``). The second corojax row (``mode`` "default
-cut-back") searches the same way with solve_static's default cut-back, ``max_cutbacks=10`` (an attempt that fails
-halves the load increment, at most 10 times per level, and it grows back after a success): ``steps`` is then the
-number of load levels requested, ``cutbacks`` the failed attempts; ``StaticResult`` does not report how many
-sub-steps succeeded, so with cut-backs ``load_increments_taken`` is None and ``load_increments_taken_range`` gives
-``[steps, steps + cutbacks]`` (the increment is always ``1 / (steps 2^k)``; each success below the full increment
-undoes one halving, so there are at most ``cutbacks`` of those, plus at most one full-size success per level);
-``iterations`` counts those of the failed attempts too.
+load-increment halving, the same rule as ``LoadControl``). The second corojax row is the same with Crisfield's energy
+line search on (``line_search_steps=--line-search-steps``, default 8). The third (``mode`` "default cut-back")
+searches the same way with solve_static's default cut-back, ``max_cutbacks=10`` (an attempt that fails halves the
+load increment, at most 10 times per level, and it grows back after a success): ``steps`` is then the number of
+load levels requested, ``cutbacks`` the failed attempts, and ``load_increments_taken`` the increments that
+converged (``StaticResult.substeps`` summed); ``iterations`` counts those of the failed attempts too.
 
 Times: OpenSees ``wall_s`` is the median of ``--repeats`` complete runs at the chosen N (model definition plus
 ``analyze``; ``analysis_s`` the ``analyze`` part alone); corojax ``first_call_s`` is the first call at N (trace,
@@ -250,16 +248,18 @@ def opensees_run(ops, model, steps: int, test: str, tol: float, increment_tol: f
 # corojax
 
 
-def corojax_run(model, steps: int, tol: float, max_iterations: int, max_cutbacks: int) -> dict:
+def corojax_run(model, steps: int, tol: float, max_iterations: int, max_cutbacks: int,
+                line_search_steps: int = 0) -> dict:
     import corojax as cj  # noqa: PLC0415
 
     t0 = time.perf_counter()
     res = cj.solve_static(model, steps=steps, tol=tol, max_iterations=max_iterations, max_cutbacks=max_cutbacks,
-                          throw=False)
+                          line_search_steps=line_search_steps, throw=False)
     res.x.block_until_ready()
     wall = time.perf_counter() - t0
     return {"converged": bool(res.success), "steps_done": int(np.asarray(res.converged).sum()),
             "iterations": int(np.asarray(res.iterations).sum()), "cutbacks": int(np.asarray(res.cutbacks).sum()),
+            "substeps": int(np.asarray(res.substeps).sum()),
             "iterations_per_step": [int(i) for i in np.asarray(res.iterations)], "wall_s": wall,
             "x": np.asarray(res.x, dtype=np.float64)}
 
@@ -290,11 +290,15 @@ def _round(v, digits=5):
     return None if v is None else round(float(v), digits)
 
 
-_COMPILED: set = set()  # (problem, elements, steps, max_cutbacks) corojax has compiled in this process
+_COMPILED: set = set()  # (problem, elements, steps, max_cutbacks, line search) corojax has compiled in this process
+
+EQUAL, SEARCHED = "equal steps (max_cutbacks=0)", "equal steps + line search"
+CUT_BACK = "default cut-back (max_cutbacks=10)"
 
 
 def compare(name, setting, factory, ops, args) -> list[dict]:
-    """The OpenSees row, the corojax equal-step row and the corojax default row of one problem."""
+    """The OpenSees rows, the corojax equal-step rows (without and with the line search) and the corojax default row
+    of one problem."""
     model = factory().build()
     rows = []
     base = {"problem": name, **setting, "free_dofs": int(model.dofs.n_free)}
@@ -334,14 +338,14 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
         print(f"  opensees  {name} {setting} {test}: steps {n_os} tried {tried} wall {row.get('wall_s')} s",
               file=sys.stderr, flush=True)
 
-    # corojax: equal steps (no cut-back), then with the default cut-back
-    for mode, cut in (("equal steps (max_cutbacks=0)", 0), ("default cut-back (max_cutbacks=10)", 10)):
+    # corojax: equal steps (no cut-back), the same with the line search, then with the default cut-back
+    for mode, cut, search in ((EQUAL, 0, 0), (SEARCHED, 0, args.line_search_steps), (CUT_BACK, 10, 0)):
         load0 = _load_average()
-        kwargs = dict(tol=args.tol, max_iterations=args.max_iterations, max_cutbacks=cut)
+        kwargs = dict(tol=args.tol, max_iterations=args.max_iterations, max_cutbacks=cut, line_search_steps=search)
         first_calls = {}
 
-        def run(n, kwargs=kwargs, first_calls=first_calls, cut=cut):
-            key = (name, setting["elements"], n, cut)  # bend_45 at another load: the same program
+        def run(n, kwargs=kwargs, first_calls=first_calls, cut=cut, search=search):
+            key = (name, setting["elements"], n, cut, search)  # bend_45 at another load: the same program
             out = corojax_run(model, n, **kwargs)
             if n not in first_calls:
                 first_calls[n] = (out["wall_s"], key not in _COMPILED)
@@ -351,13 +355,13 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
         n_cj, tried, bisected = smallest_steps(run, args.ladder)
         row = {**base, "code": "corojax", "mode": mode, "steps_tried": tried, "bisected": bisected,
                "steps": n_cj, "converged": n_cj is not None}
+        if search:
+            row["line_search_steps"] = search
         if n_cj is not None:
             runs = [run(n_cj) for _ in range(max(args.repeats, 1))]
             r = runs[0]
             wall = statistics.median(o["wall_s"] for o in runs)
-            exact = r["cutbacks"] == 0  # no failed attempt: one sub-step per level
-            row.update({"load_increments_taken": n_cj if exact else None,
-                        "load_increments_taken_range": [n_cj, n_cj + r["cutbacks"]], "cutbacks": r["cutbacks"],
+            row.update({"load_increments_taken": r["substeps"], "cutbacks": r["cutbacks"],
                         "iterations": r["iterations"], "iterations_per_step": r["iterations_per_step"],
                         "first_call_s": _round(first_calls[n_cj][0], 3),
                         "first_call_compiled": first_calls[n_cj][1], "wall_s": _round(wall),
@@ -388,16 +392,17 @@ def plot(rows: list[dict], path: str) -> None:
             labels.append(lab)
     series = {f"OpenSees ({t})": ("opensees", f"LoadControl, equal steps, test {t}")
               for t in ("NormUnbalance", "NormDispIncr") if any(r["mode"].endswith(t) for r in rows)}
-    series["corojax (equal steps)"] = ("corojax", "equal")
-    series["corojax (cut-back on: levels requested)"] = ("corojax", "default")
+    series["corojax (equal steps)"] = ("corojax", EQUAL)
+    series["corojax (equal steps + line search)"] = ("corojax", SEARCHED)
+    series["corojax (cut-back on)"] = ("corojax", CUT_BACK)
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
     width = 0.8 / len(series)
     for k, (name, (code, mode)) in enumerate(series.items()):
-        sel = [r for r in rows if r["code"] == code and r["mode"].startswith(mode)]
+        sel = [r for r in rows if r["code"] == code and r["mode"] == mode]
         xs = np.arange(len(sel)) + (k - (len(series) - 1) / 2) * width
-        for ax, key in zip(axes, ("steps", "iterations", "wall_s")):
+        for ax, key in zip(axes, ("load_increments_taken", "iterations", "wall_s")):
             ax.bar(xs, [r.get(key) or 0 for r in sel], width, label=name)
-    for ax, title in zip(axes, ("equal load steps needed (no bar: none converged)", "Newton iterations, total",
+    for ax, title in zip(axes, ("load increments taken (equal steps: the fewest that converge; no bar: none did)", "Newton iterations, total",
                                 "wall time [s] (corojax: compile excluded)")):
         ax.set_xticks(np.arange(len(labels)))
         ax.set_xticklabels(labels, fontsize=7)
@@ -421,6 +426,7 @@ def main(argv=None) -> int:
     parser.add_argument("--opensees-tests", nargs="+", choices=["NormUnbalance", "NormDispIncr"],
                         default=["NormUnbalance", "NormDispIncr"], help="OpenSees convergence tests, one row each")
     parser.add_argument("--max-iterations", type=int, default=25, help="Newton iterations per load step")
+    parser.add_argument("--line-search-steps", type=int, default=8, help="corojax's line-search row")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs at the chosen step count")
     parser.add_argument("--out", default=os.path.join(_HERE, "results", "compare_opensees.json"),
                         help="write the JSON here too ('' not to)")
@@ -448,7 +454,8 @@ def main(argv=None) -> int:
         rows += compare(name, setting, factory, ops, args)
     report = {"benchmark": "compare_opensees", **machine(openseespy=os_version), "jax_backend": jax.default_backend(),
               "tol": args.tol, "increment_tol": args.increment_tol,
-              "opensees_tests": args.opensees_tests, "max_iterations": args.max_iterations, "ladder": args.ladder, "repeats": args.repeats,
+              "opensees_tests": args.opensees_tests, "max_iterations": args.max_iterations,
+              "line_search_steps": args.line_search_steps, "ladder": args.ladder, "repeats": args.repeats,
               "total_s": round(time.perf_counter() - t0, 1),
               "error": {"end_moment": "|tip - (R, 0, R)| / L, R = 2 L / pi (node_error: max node distance from the "
                                       "chord-polygon closed form / L)",

@@ -47,6 +47,8 @@ def _flatten(obj, prefix: str, arrays: dict):
         return {"class": name, "fields": fields}
     if isinstance(obj, dict):
         return {"dict": {k: _flatten(v, f"{prefix}/{k}", arrays) for k, v in obj.items()}}
+    if obj is None:  # an optional field left out
+        return "none"
     arrays[prefix] = np.asarray(obj)
     return "array"
 
@@ -54,6 +56,8 @@ def _flatten(obj, prefix: str, arrays: dict):
 def _unflatten(layout, prefix: str, arrays, where: str):
     if layout == "array":
         return jnp.asarray(arrays[prefix])
+    if layout == "none":
+        return None
     if not isinstance(layout, dict):
         raise ValueError(f"{where}: malformed layout entry {layout!r} at {prefix!r}")
     if "status" in layout:
@@ -73,12 +77,15 @@ def _unflatten(layout, prefix: str, arrays, where: str):
         raise ValueError(f"{where}: unknown result class {layout.get('class')!r} (reads {', '.join(_CLASSES)})")
     fields = layout.get("fields")
     expected = [f.name for f in dataclasses.fields(cls)]
-    if not isinstance(fields, dict) or sorted(fields) != sorted(expected):
+    # fields added in later versions have defaults: a file written before them may lack them
+    required = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING]
+    if not isinstance(fields, dict) or not set(required) <= set(fields) or not set(fields) <= set(expected):
         raise ValueError(f"{where}: {cls.__name__} needs the fields {expected}, the file has {fields and list(fields)}")
     # set the fields without __init__: a batched (vmap-ped) result has leading axes its annotations do not name
     obj = object.__new__(cls)
-    for k, v in fields.items():
-        object.__setattr__(obj, k, _unflatten(v, f"{prefix}/{k}", arrays, where))
+    for f in dataclasses.fields(cls):
+        value = _unflatten(fields[f.name], f"{prefix}/{f.name}", arrays, where) if f.name in fields else f.default
+        object.__setattr__(obj, f.name, value)
     return obj
 
 

@@ -652,7 +652,7 @@ class Scene:
                     blocks.append(jnp.broadcast_to(v, (k,)))
             section_fields[name] = _stack_blocks(blocks, dtype)
         section = BeamSection(**section_fields)
-        reference = jax.vmap(beam_element.beam_reference)(X[conn[:, 0]], X[conn[:, 1]], Q[conn[:, 0]], Q[conn[:, 1]], ups)
+        reference = _beam_references(X[conn[:, 0]], X[conn[:, 1]], Q[conn[:, 0]], Q[conn[:, 1]], ups)
         return BeamGroup(nodes=StaticArray(conn), reference=reference, section=section)
 
     def _build_solids(self, Xc, dtype) -> tuple[SolidGroup, ...]:
@@ -705,63 +705,134 @@ class Scene:
 
         conn = beams.nodes.array if beams is not None else np.zeros((0, 2), dtype=np.int64)
         beam_dofs = (6 * conn[:, :, None] + np.arange(6)[None, None, :]).reshape(-1, 12)
-        fr = g2f[beam_dofs]  # (e, 12)
-        e_idx, a_idx, b_idx = np.nonzero((fr[:, :, None] >= 0) & (fr[:, None, :] >= 0))
-        entries = e_idx * 144 + a_idx * 12 + b_idx
-        # rotation-rotation blocks of every node (stiffness of dead world moments expressed in node frames)
-        node_rot = g2f.reshape(n_nodes, 6)[:, 3:]
-        n_idx, c_idx, d_idx = np.nonzero((node_rot[:, :, None] >= 0) & (node_rot[:, None, :] >= 0))
-        # full 6x6 blocks of every node (inertia of point masses / lumped mass): inside the beam blocks already
-        node_all = g2f.reshape(n_nodes, 6)
-        m_idx, g_idx, h_idx = np.nonzero((node_all[:, :, None] >= 0) & (node_all[:, None, :] >= 0))
-        rows = [fr[e_idx, a_idx], node_rot[n_idx, c_idx], node_all[m_idx, g_idx]]
-        cols = [fr[e_idx, b_idx], node_rot[n_idx, d_idx], node_all[m_idx, h_idx]]
-        solid_dofs, solid_entries = [], []
-        for g in solids:  # after the beam and node entries, so that their slots keep their places
-            sd = (6 * g.nodes.array[:, :, None] + np.arange(3)[None, None, :]).reshape(g.count, -1)
-            sf = g2f[sd]
-            s_e, s_a, s_b = np.nonzero((sf[:, :, None] >= 0) & (sf[:, None, :] >= 0))
-            solid_dofs.append(sd)
-            solid_entries.append((s_e * sd.shape[1] + s_a) * sd.shape[1] + s_b)
-            rows.append(sf[s_e, s_a])
-            cols.append(sf[s_e, s_b])
-        tie_dofs = tie_entries = None
-        if ties is not None:  # last, so that the other slots keep their places
+        all_nodes = np.arange(n_nodes, dtype=np.int64)[:, None]
+        # element groups as (element nodes (k, m), node of each element dof (d,), its component 0..5 (d,)):
+        # beams (12 dofs); the rotation-rotation block of every node (stiffness of dead world moments expressed in
+        # node frames); the full 6x6 block of every node (inertia of point masses / lumped mass); solids (3 per
+        # node); tie links (6 dofs of the first node, 3 of the second)
+        groups = [
+            (conn, np.repeat([0, 1], 6), np.tile(np.arange(6), 2)),
+            (all_nodes, np.zeros(3, np.int64), np.arange(3, 6)),
+            (all_nodes, np.zeros(6, np.int64), np.arange(6)),
+        ]
+        for g in solids:
+            m = g.nodes.array.shape[1]
+            groups.append((g.nodes.array, np.repeat(np.arange(m), 3), np.tile(np.arange(3), m)))
+        if ties is not None:
+            groups.append((ties.nodes.array, np.repeat([0, 1], [6, 3]), np.concatenate([np.arange(6), np.arange(3)])))
+        pattern_rows, pattern_cols, tables = _node_block_pattern(g2f, n_nodes, groups)
+        # each group's entries (flat ids into its (k, d, d) element matrices, free rows and columns only) and slots
+        entries, slots = [], []
+        for table in tables:
+            flat = table.reshape(-1)
+            e = np.flatnonzero(flat >= 0)
+            entries.append(e)
+            slots.append(flat[e].astype(np.int32))
+        tie_dofs = None
+        if ties is not None:
             tn = ties.nodes.array
             tie_dofs = np.concatenate([6 * tn[:, :1] + np.arange(6), 6 * tn[:, 1:] + np.arange(3)], axis=1)  # (k, 9)
-            tf = g2f[tie_dofs]
-            t_e, t_a, t_b = np.nonzero((tf[:, :, None] >= 0) & (tf[:, None, :] >= 0))
-            tie_entries = t_e * 81 + t_a * 9 + t_b
-            rows.append(tf[t_e, t_a])
-            cols.append(tf[t_e, t_b])
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        with jax.ensure_compile_time_eval():  # topology is static, even when build() runs under jit
-            pattern, slots = SparsityPattern.from_entries(rows, cols, int(free.size))
-            pattern_rows, pattern_cols = np.asarray(pattern.rows), np.asarray(pattern.cols)
-        slots = np.asarray(slots)
-        offsets = np.cumsum([entries.size + n_idx.size + m_idx.size] + [e.size for e in solid_entries])
+        solid_dofs = [(6 * g.nodes.array[:, :, None] + np.arange(3)[None, None, :]).reshape(g.count, -1) for g in solids]
+        k_solid = slice(3, 3 + len(solids))
         return DofMap(
             n_nodes=n_nodes,
             free=StaticArray(free),
             global_to_free=StaticArray(g2f),
             beam_dofs=StaticArray(beam_dofs),
-            beam_entries=StaticArray(entries),
-            beam_slots=StaticArray(slots[: entries.size]),
-            node_rot_entries=StaticArray(n_idx * 9 + c_idx * 3 + d_idx),
-            node_rot_slots=StaticArray(slots[entries.size : entries.size + n_idx.size]),
-            node_entries=StaticArray(m_idx * 36 + g_idx * 6 + h_idx),
-            node_slots=StaticArray(slots[entries.size + n_idx.size : offsets[0]]),
+            beam_entries=StaticArray(entries[0]),
+            beam_slots=StaticArray(slots[0]),
+            node_rot_entries=StaticArray(entries[1]),
+            node_rot_slots=StaticArray(slots[1]),
+            node_entries=StaticArray(entries[2]),
+            node_slots=StaticArray(slots[2]),
             pattern_rows=StaticArray(pattern_rows),
             pattern_cols=StaticArray(pattern_cols),
             point=StaticArray(point),
             solid_dofs=tuple(StaticArray(d) for d in solid_dofs),
-            solid_entries=tuple(StaticArray(e) for e in solid_entries),
-            solid_slots=tuple(StaticArray(slots[a:b]) for a, b in zip(offsets[:-1], offsets[1:])),
+            solid_entries=tuple(StaticArray(e) for e in entries[k_solid]),
+            solid_slots=tuple(StaticArray(e) for e in slots[k_solid]),
             tie_dofs=None if ties is None else StaticArray(tie_dofs),
-            tie_entries=None if ties is None else StaticArray(tie_entries),
-            tie_slots=None if ties is None else StaticArray(slots[offsets[-1]:]),
+            tie_entries=None if ties is None else StaticArray(entries[-1]),
+            tie_slots=None if ties is None else StaticArray(slots[-1]),
         )
 
+
+# one compiled program per element count (eager, the vmapped reference compiled ~60 small programs: 2.9 s of
+# Scene.build for 100,000 beams); under an outer jit or vmap it is traced inline
+_beam_references = jax.jit(jax.vmap(beam_element.beam_reference))
+
+
+def _node_block_pattern(g2f: np.ndarray, n_nodes: int, groups: list) -> tuple[np.ndarray, np.ndarray, list]:
+    """The free-dof sparsity pattern of element groups, built per node pair (NumPy, static topology).
+
+    ``g2f`` ``(6 n_nodes,)``: free index of each global dof or -1. ``groups``: ``(nodes (k, m), node_of (d,),
+    comp (d,))`` per element group: element dof ``a`` is component ``comp[a]`` (0..5) of element node
+    ``node_of[a]``. Returns the pattern ``rows, cols`` ``(nnz,)`` (int32; unique, CSC order: by column, then row,
+    the diagonal of every free dof included: the pattern :meth:`SparsityPattern.from_entries` makes of the same
+    entries) and per group its slot table ``(k, d, d)``: the pattern slot of every element-matrix entry, -1 where
+    its row or column is fixed.
+
+    Why per node pair: a model's entries repeat every node pair's 6 x 6 block many times (19 million entries for
+    100,000 beams); sorting the few node pairs (``J n_nodes + I``) and numbering each pair's block in CSC order
+    gives the same pattern and slots without sorting the entries (``Scene.build`` of a 100,000-element cantilever:
+    from_entries' unique alone took 2.7 s).
+    """
+    N = int(n_nodes)
+    free = g2f.reshape(N, 6) >= 0
+    # every group's node pairs (row node I, column node J) with the (comp_row, comp_col) pairs they carry
+    keys, bits = [], []
+    for nodes, node_of, comp in groups:
+        nodes = np.asarray(nodes, np.int64)
+        m = nodes.shape[1]
+        for i in range(m):
+            for j in range(m):
+                sel = (node_of[:, None] == i) & (node_of[None, :] == j)
+                if not sel.any():
+                    continue
+                block = np.zeros((6, 6), bool)
+                a, b = np.nonzero(sel)
+                block[comp[a], comp[b]] = True
+                keys.append(nodes[:, j] * N + nodes[:, i])
+                bits.append((block.reshape(-1).astype(np.int64) << np.arange(36)).sum())
+    pair_keys, inverse = np.unique(np.concatenate(keys), return_inverse=True)
+    pair_bits = np.zeros(pair_keys.size, np.int64)
+    start = 0
+    for k, b in zip(keys, bits):
+        hit = np.zeros(pair_keys.size, bool)
+        hit[inverse[start : start + k.size]] = True
+        pair_bits |= np.where(hit, b, 0)
+        start += k.size
+    I, J = pair_keys % N, pair_keys // N
+    M = ((pair_bits[:, None] >> np.arange(36)) & 1).astype(bool).reshape(-1, 6, 6)  # (P, row comp, col comp)
+    M &= free[I][:, :, None] & free[J][:, None, :]
+    # slot = start of the column (J, b) + rows of the pairs (I' < I, J) in that column + rank of a in this pair
+    cnt = M.sum(axis=1)  # (P, 6): rows each pair adds to each of its columns
+    before = np.concatenate([np.zeros((1, 6), np.int64), np.cumsum(cnt, axis=0)])  # (P + 1, 6), exclusive
+    first = np.searchsorted(J, np.arange(N), side="left")  # pairs of column node J: first[J] .. last[J] - 1
+    last = np.searchsorted(J, np.arange(N), side="right")
+    col_count = (before[last] - before[first]).reshape(-1)  # (6 N,): entries in each global column
+    col_start = (np.cumsum(col_count) - col_count).reshape(N, 6)
+    within = before[:-1] - before[first[J]]  # (P, 6)
+    rank = np.cumsum(M, axis=1) - M
+    S = np.where(M, col_start[J][:, None, :] + within[:, None, :] + rank, -1)  # (P, 6, 6)
+    nnz = int(col_count.sum())
+    if nnz >= 2**31:
+        raise ValueError(f"{nnz} stored entries: KLU indexes with int32, at most 2**31 - 1")
+    slot = S[M]  # every stored entry once, pair by pair (a permutation of 0 .. nnz - 1)
+    rows, cols = np.empty(nnz, np.int32), np.empty(nnz, np.int32)
+    rows[slot] = np.broadcast_to(g2f[6 * I[:, None] + np.arange(6)][:, :, None], M.shape)[M]
+    cols[slot] = np.broadcast_to(g2f[6 * J[:, None] + np.arange(6)][:, None, :], M.shape)[M]
+    S_flat = S.reshape(-1)
+    tables = []
+    for nodes, node_of, comp in groups:
+        nodes = np.asarray(nodes, np.int64)
+        k, m = nodes.shape
+        pe = np.searchsorted(pair_keys, nodes[:, None, :] * N + nodes[:, :, None]).reshape(k, m * m)  # (row, col)
+        pair_of = (node_of[:, None] * m + node_of[None, :]).reshape(-1)  # (d d,): node pair of each entry
+        within_pair = (comp[:, None] * 6 + comp[None, :]).reshape(-1)
+        index = np.take(pe, pair_of, axis=1) * 36 + within_pair  # (k, d d) into S_flat
+        tables.append(S_flat[index].reshape(k, node_of.size, node_of.size))
+    return rows, cols, tables
 
 
 def _check_material(name: str, e0: int, concrete: dict) -> None:

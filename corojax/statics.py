@@ -112,6 +112,8 @@ class StaticResult(_Outcome):
     - ``iterations`` ``(steps,)``: Newton iterations spent on each level (all sub-steps together).
     - ``cutbacks`` ``(steps,)``: load-increment halvings on each level (all of them; ``max_cutbacks`` limits
       the depth below the nominal increment, not this count).
+    - ``substeps`` ``(steps,)``: converged load increments on each level (1 where no attempt failed; the load
+      steps a solve really took are ``substeps.sum()``). ``None`` in results saved before it existed.
     - ``residual_norms`` ``(steps, max_iterations + 1)``: ``|r|`` before each Newton iteration of the last
       sub-step of each level, then after the last one (NaN-padded).
     - ``status``: a ``RESULTS`` item; ``message`` gives its text.
@@ -127,6 +129,7 @@ class StaticResult(_Outcome):
     residual_norms: Float[Array, "steps iters"]
     status: RESULTS
     path: StaticPath
+    substeps: Int[Array, " steps"] | None = None
 
 
 def _converged(rn, dn, force_scale, tol: float, increment_tol: float):
@@ -302,11 +305,11 @@ def _solve_static(
         x, q, lam, dlam, ok = carry
 
         def sub_cond(c):
-            _, _, lam, _, _, ok, *_ = c
+            _, _, lam, _, _, _, ok, *_ = c
             return ok & (lam < target)
 
         def sub_body(c):
-            x, q, lam, dlam, ncut, ok, iters, _, hist = c
+            x, q, lam, dlam, ncut, nsub, ok, iters, _, hist = c
             # land exactly on the target (no sliver sub-step from round-off)
             lam_try = jnp.where(target - lam <= dlam * (1.0 + 1e-6), target, lam + dlam)
             xn, qn, it, status, hist = newton(model, solver_state, force_scale, x, q, lam_try)
@@ -316,14 +319,15 @@ def _solve_static(
             lam = jnp.where(good, lam_try, lam)
             dlam = jnp.where(good, jnp.minimum(2.0 * dlam, nominal), 0.5 * dlam)
             ncut = ncut + jnp.where(good, 0, 1)
+            nsub = nsub + jnp.where(good, 1, 0)
             # the increment is a power-of-two fraction of the nominal one; it may not fall below 2^-max_cutbacks of it
             ok = good | (dlam >= smallest)
-            return x, q, lam, dlam, ncut, ok, iters + it, status, hist
+            return x, q, lam, dlam, ncut, nsub, ok, iters + it, status, hist
 
         hist0 = jnp.full((max_iterations + 1,), jnp.nan, dtype)
-        init = (x, q, lam, dlam, jnp.asarray(0), ok, jnp.asarray(0), RESULTS.successful, hist0)
+        init = (x, q, lam, dlam, jnp.asarray(0), jnp.asarray(0), ok, jnp.asarray(0), RESULTS.successful, hist0)
         x_start, q_start, lam_start = x, q, lam
-        x, q, lam, dlam, ncut, ok, iters, status, hist = jax.lax.while_loop(sub_cond, sub_body, init)
+        x, q, lam, dlam, ncut, nsub, ok, iters, status, hist = jax.lax.while_loop(sub_cond, sub_body, init)
         reached = ok & (lam >= target)
         if model64 is not None:
             # a level reached below float64 is checked by one Newton correction in float64: its residual test alone
@@ -333,16 +337,17 @@ def _solve_static(
             short = reached & ~(dn64 <= increment_tol)  # (NaN or inf: short as well)
             x, q, lam = jnp.where(short, x_start, x), jnp.where(short, q_start, q), jnp.where(short, lam_start, lam)
             ok, reached = ok & ~short, reached & ~short
+            nsub = jnp.where(short, 0, nsub)
             status = RESULTS.where(short, RESULTS.precision_insufficient, status)
         status = RESULTS.where(reached | ~ok, status, RESULTS.successful)
         progress.report(progress_meter, jnp.where(ok, target, 1.0))
-        return (x, q, lam, dlam, ok), (reached, iters, ncut, hist, status, lam, x, q)
+        return (x, q, lam, dlam, ok), (reached, iters, ncut, nsub, hist, status, lam, x, q)
 
     targets = jnp.arange(1, steps + 1, dtype=dtype) / steps
     invalid = validation.invalid_values(model)  # traced values Scene.build() could not check: no level is tried
     init = (model.x0, model.q0, jnp.asarray(0.0, dtype), jnp.asarray(nominal, dtype), ~invalid)
     (x, q, lam, _, ok), out = jax.lax.scan(level, init, targets)
-    reached, iters, ncut, hist, statuses, lams, xs, qs = out
+    reached, iters, ncut, nsub, hist, statuses, lams, xs, qs = out
     # the status of the first level that failed (successful if none did)
     first_fail = jnp.argmin(reached)
     status = RESULTS.where(jnp.all(reached), RESULTS.successful, jax.tree.map(lambda s: s[first_fail], statuses))
@@ -359,6 +364,7 @@ def _solve_static(
         residual_norms=hist,
         status=status,
         path=StaticPath(load_factor=lams, x=xs, q=qs),
+        substeps=nsub,
     )
 
 
@@ -412,10 +418,10 @@ def solve_static(
       iteration of a large load step typically overshoots in the axial dofs and then converges quadratically
       (measured: end-moment roll-up 8 vs 12 iterations per step; 45-degree bend in 4 steps 6 per step vs
       153, 67, 44, 12 with the line search, ``tests/test_statics.py``). It is there for problems where full steps
-      diverge, and it can cut the load steps needed (measured 2026-12-14, quarter-circle end moment of 100
-      elements, ``max_cutbacks=0``, 8 line-search steps: 1 load step, 20 iterations; without it 1, 2 and 4 equal
-      steps fail and 11 are needed), or hurt (1000 elements: 5 to 7 steps fail at the first level with it, 8
-      steps converge without it).
+      diverge, and it can cut the load steps needed or multiply them: measured 2026-12-14 with
+      ``benchmarks/compare_opensees.py`` (``max_cutbacks=0``, 25 iterations per step, 8 line-search steps; the
+      fewest equal load steps that converge, with / without it): quarter-circle end moment of 10 elements 2 / 1,
+      100 elements 3 / 11, 1000 elements 22 / 8; 45-degree bend at P = 300, 450, 600: 16 / 1, 24 / 2, 32 / 2.
     - ``progress_meter``: :class:`~corojax.TextProgressMeter` or :class:`~corojax.TqdmProgressMeter` to show the
       load levels done (one host call per level); default :class:`~corojax.NoProgressMeter`.
     - ``throw``: raise :class:`SolverError` (carrying the result) when the solve fails; with ``False`` the

@@ -5,13 +5,14 @@ import os
 import types
 import zipfile
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import corojax as cj
-from corojax import results
+from corojax import results, scene_file
 
 
 def _static_result(steps=3, nodes=4):
@@ -21,6 +22,7 @@ def _static_result(steps=3, nodes=4):
         x=f(nodes, 3), q=f(nodes, 4), load_factor=f(), converged=jnp.ones(steps, bool), iterations=jnp.arange(steps),
         cutbacks=jnp.zeros(steps, int), residual_norms=f(steps, 5), status=cj.RESULTS.newton_failed,
         path=cj.StaticPath(load_factor=f(steps), x=f(steps, nodes, 3), q=f(steps, nodes, 4)),
+        substeps=jnp.ones(steps, int),
     )
 
 
@@ -48,6 +50,27 @@ def test_static_result_round_trip_and_summary(tmp_path, batch):
     else:
         assert summary["success"] is False and "Newton-Raphson" in summary["message"]
     assert sorted(os.listdir(tmp_path)) == ["r.json", "r.npz"]  # no temporary file left behind
+
+
+def test_files_without_a_later_optional_field_still_load(tmp_path):
+    # substeps came after format version 1's first files: a file without it loads with None, a missing required
+    # field is still an error
+    res = eqx.tree_at(lambda r: r.substeps, _static_result(), None, is_leaf=lambda v: v is None)
+    results.save(tmp_path / "old.npz", res)
+    header = json.loads(str(np.load(tmp_path / "old.npz")["__layout__"]))
+    del header["layout"]["fields"]["substeps"]  # exactly what a file from before the field holds
+    with np.load(tmp_path / "old.npz") as data:
+        arrays = {k: data[k] for k in data.files if k != "__layout__"}
+    np.savez(tmp_path / "old.npz", **arrays, __layout__=np.asarray(json.dumps(header)))
+    back = results.load(tmp_path / "old.npz")
+    assert back.substeps is None
+    np.testing.assert_array_equal(np.asarray(back.cutbacks), np.asarray(res.cutbacks))
+    results.save(tmp_path / "none.npz", res)  # None saved as None
+    assert results.load(tmp_path / "none.npz").substeps is None
+    del header["layout"]["fields"]["cutbacks"]
+    np.savez(tmp_path / "bad.npz", **arrays, __layout__=np.asarray(json.dumps(header)))
+    with pytest.raises(ValueError, match="StaticResult needs the fields"):
+        results.load(tmp_path / "bad.npz")
 
 
 def test_trajectory_round_trip(tmp_path):
@@ -144,7 +167,7 @@ def test_written_files_get_the_usual_mode_and_replaced_ones_keep_theirs(tmp_path
         model = cj.scenes.cantilever_tip_load(n=2).build()
         written = [tmp_path / "r.npz", tmp_path / "r.json", cj.io.write_vtk(tmp_path / "m.vtu", model)]
         results.save(tmp_path / "r.npz", _static_result())
-        cj.scene_file.write(cj.scenes.cantilever_tip_load(n=2), tmp_path / "s.toml")
+        scene_file.write(cj.scenes.cantilever_tip_load(n=2), tmp_path / "s.toml")
         written.append(tmp_path / "s.toml")
         assert {oct(p.stat().st_mode & 0o777) for p in written} == {oct(0o644)}
         os.chmod(tmp_path / "r.npz", 0o640)

@@ -81,6 +81,53 @@ def test_point_nodes_supports_loads_and_validation():
     s.build()
 
 
+def _entry_rows_cols(dofs, entries, element_dofs):
+    """Free (row, col) of each listed entry (flat ids into the (k, d, d) element matrices of ``element_dofs``)."""
+    d = element_dofs.shape[1]
+    e, ab = np.divmod(np.asarray(entries), d * d)
+    a, b = np.divmod(ab, d)
+    g2f = np.asarray(dofs.global_to_free.array)
+    return g2f[element_dofs[e, a]], g2f[element_dofs[e, b]]
+
+
+def test_dof_pattern_and_slots_match_the_entry_by_entry_pattern():
+    """Scene.build numbers the tangent pattern per node pair; the same entries put through
+    SparsityPattern.from_entries (one sorted unique over every entry) give the same pattern and the same slots, on a
+    scene with beams, two solid types, tie links, point nodes and partly fixed rotational nodes."""
+    sc = cj.scenes.solid_cantilever(2, cell="tetra10")[0]
+    sec = cj.BeamSection.rectangle(E=1e7, nu=0.3, width=0.1, height=0.1)
+    b = sc.add_beam_line([0, 3, 0], [2, 3, 1], n=5, section=sec)
+    sc.fix(b[0], "x y rz")
+    sc.fix(b[2], "ry")
+    sc.fix(sc.add_point([5.0, 5.0, 5.0]))
+    mesh = meshes.box(0.4, 0.4, 0.4, 1, 1, 1, cell="hexahedron", origin=(-0.4, 2.8, -0.2))
+    block = sc.add_mesh(mesh, material=MAT)
+    sc.tie(b[0], [int(i) for i, p in zip(block, mesh.points) if p[0] == 0.0])
+    model = sc.build()
+    d = model.dofs
+    n = np.asarray(d.global_to_free.array).reshape(-1, 6)
+    node_rot = (6 * np.arange(d.n_nodes)[:, None] + np.arange(3, 6)).astype(np.int64)
+    node_all = (6 * np.arange(d.n_nodes)[:, None] + np.arange(6)).astype(np.int64)
+    groups = [(d.beam_entries, d.beam_slots, np.asarray(d.beam_dofs.array)),
+              (d.node_rot_entries, d.node_rot_slots, node_rot), (d.node_entries, d.node_slots, node_all),
+              *zip(d.solid_entries, d.solid_slots, [np.asarray(x.array) for x in d.solid_dofs]),
+              (d.tie_entries, d.tie_slots, np.asarray(d.tie_dofs.array))]
+    assert len(d.solid_entries) == 2 and model.ties.count == 4 and n.shape[0] == d.n_nodes
+    rows, cols, slots = [], [], []
+    for entries, group_slots, element_dofs in groups:
+        r, c = _entry_rows_cols(d, entries.array, element_dofs)
+        assert (r >= 0).all() and (c >= 0).all()  # only free-free entries are listed
+        # every free-free entry is listed
+        free = np.asarray(d.global_to_free.array)[element_dofs] >= 0
+        assert len(entries.array) == int((free[:, :, None] & free[:, None, :]).sum())
+        rows.append(r), cols.append(c), slots.append(np.asarray(group_slots.array))
+    pattern, reference_slots = cj.linalg.SparsityPattern.from_entries(np.concatenate(rows), np.concatenate(cols), d.n_free)
+    np.testing.assert_array_equal(d.pattern_rows.array, np.asarray(pattern.rows))
+    np.testing.assert_array_equal(d.pattern_cols.array, np.asarray(pattern.cols))
+    np.testing.assert_array_equal(np.concatenate(slots), reference_slots)
+    assert d.pattern_rows.array.dtype == np.int32 and np.concatenate(slots).dtype == np.int32
+
+
 def test_material_is_differentiable_through_scene():
     """d(tip displacement)/dE through Scene -> solve_static (traced E) vs central finite differences."""
     X = np.array([[0.0, 0, 0], [0, 0, 1], [0, 1, 0], [1, 0, 0]])

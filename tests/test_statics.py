@@ -123,6 +123,7 @@ def test_failure_is_reported_and_raised_with_state():
     assert not bool(res.success)
     # increments 1/2, 1/4 and 1/8 (the smallest: 1 / (steps 2^max_cutbacks)) tried on level 1, level 2 never
     np.testing.assert_array_equal(res.cutbacks, [3, 0])
+    np.testing.assert_array_equal(res.substeps, [0, 0])  # no increment converged
     np.testing.assert_array_equal(res.converged, [False, False])
     assert res.message
     assert bool(jnp.all(jnp.isfinite(res.x))) and bool(jnp.all(jnp.isfinite(res.q)))
@@ -241,8 +242,22 @@ def test_line_search_option_reaches_the_same_equilibrium():
     plain = cj.solve_static(model, steps=4)
     searched = cj.solve_static(model, steps=4, line_search_steps=4)
     np.testing.assert_allclose(np.asarray(searched.x), np.asarray(plain.x), atol=1e-8)
+    np.testing.assert_array_equal(plain.substeps, [1, 1, 1, 1])  # no cut-back: one increment per level
     print(f"\nbend_45 iterations per step: full Newton {np.asarray(plain.iterations).tolist()}, "
           f"with the energy line search {np.asarray(searched.iterations).tolist()}")
+
+
+def test_substeps_count_the_increments_a_cut_back_level_took():
+    # P = 450 in one load step: the full increment fails, the half succeeds, and the second half, doubled back to the
+    # nominal size but landing on the level, succeeds: 1 cut-back, 2 sub-steps (a second failure would be a cut-back)
+    model = scenes.bend_45(8, load=450.0).build()
+    res = cj.solve_static(model, steps=1)
+    assert bool(res.success)
+    np.testing.assert_array_equal(res.cutbacks, [1])
+    np.testing.assert_array_equal(res.substeps, [2])
+    equal = cj.solve_static(model, steps=2, max_cutbacks=0)  # the same two increments, asked for
+    np.testing.assert_allclose(np.asarray(res.x), np.asarray(equal.x), atol=1e-8)
+    np.testing.assert_array_equal(equal.substeps, [1, 1])
 
 
 def test_self_weight_cantilever_and_point_mass():
