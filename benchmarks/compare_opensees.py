@@ -35,9 +35,10 @@ failed where ``bisected`` is true). corojax's equal-step mode is ``solve_static(
 load-increment halving, the same rule as ``LoadControl``). The second corojax row is the same with Crisfield's energy
 line search on (``line_search_steps=--line-search-steps``, default 8). The third (``mode`` "default cut-back")
 searches the same way with solve_static's default cut-back, ``max_cutbacks=10`` (an attempt that fails halves the
-load increment, at most 10 times per level, and it grows back after a success): ``steps`` is then the number of
-load levels requested, ``cutbacks`` the failed attempts, and ``load_increments_taken`` the increments that
-converged (``StaticResult.substeps`` summed); ``iterations`` counts those of the failed attempts too.
+load increment, at most 10 times per level, and it doubles again after each success that does not directly follow
+a failure): ``steps`` is then the number of load levels requested, ``cutbacks`` the failed attempts, and
+``load_increments_taken`` the increments that converged (``StaticResult.substeps`` summed); ``iterations`` counts
+those of the failed attempts too.
 
 Times: OpenSees ``wall_s`` is the median of ``--repeats`` complete runs at the chosen N (model definition plus
 ``analyze``; ``analysis_s`` the ``analyze`` part alone); corojax ``first_call_s`` is the first call at N (trace,

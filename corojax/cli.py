@@ -49,6 +49,8 @@ def _static_report(label: str, model, result, steps: int, tangent: str, tip: int
         "message": result.message,
         "load_factor": float(result.load_factor),
         "newton_iterations": [int(i) for i in np.asarray(result.iterations)],
+        "cutbacks": [int(i) for i in np.asarray(result.cutbacks)],
+        "load_increments": [int(i) for i in np.asarray(result.substeps)],
         "tip_node": tip,
         "tip_position": x_tip.tolist(),
         "tip_displacement": u_tip.tolist(),

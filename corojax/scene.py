@@ -20,7 +20,6 @@ from .elements import beam as beam_element
 from .elements.hexa import Hexa8, Hexa20
 from .elements.solid import AbstractSolid
 from .elements.tetra import Tetra4, Tetra10
-from .linalg import SparsityPattern
 from .model import DOF_NAMES, KINEMATICS, BeamGroup, DofMap, Model, SolidGroup, StaticArray, TieGroup
 from .sections import BeamSection, Material
 
@@ -732,7 +731,7 @@ class Scene:
         if ties is not None:
             tn = ties.nodes.array
             tie_dofs = np.concatenate([6 * tn[:, :1] + np.arange(6), 6 * tn[:, 1:] + np.arange(3)], axis=1)  # (k, 9)
-        solid_dofs = [(6 * g.nodes.array[:, :, None] + np.arange(3)[None, None, :]).reshape(g.count, -1) for g in solids]
+        solid_dofs = [(6 * g.nodes.array[:, :, None] + np.arange(3)).reshape(g.count, -1) for g in solids]
         k_solid = slice(3, 3 + len(solids))
         return DofMap(
             n_nodes=n_nodes,

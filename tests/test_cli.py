@@ -96,6 +96,8 @@ def test_run_and_info_space_frame(capsys):
     assert cli.main(["run", str(EXAMPLES / "space_frame.toml"), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["success"] and out["tip_node"] == 15 and out["newton_iterations"][0] >= 1
+    # per load level: no failed attempt, one increment each
+    assert out["cutbacks"] == [0] * out["steps"] and out["load_increments"] == [1] * out["steps"]
     u = np.array(out["tip_displacement"])
     assert u[0] > 0 and u[1] > 0 and u[2] < 0  # the loaded corner moves with its load
     assert cli.main(["info", str(EXAMPLES / "post_in_block.toml"), "--json"]) == 0

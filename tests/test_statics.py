@@ -248,8 +248,8 @@ def test_line_search_option_reaches_the_same_equilibrium():
 
 
 def test_substeps_count_the_increments_a_cut_back_level_took():
-    # P = 450 in one load step: the full increment fails, the half succeeds, and the second half, doubled back to the
-    # nominal size but landing on the level, succeeds: 1 cut-back, 2 sub-steps (a second failure would be a cut-back)
+    # P = 450 in one load step: the full increment fails, the half succeeds, and the second half (not grown back
+    # directly after the cut-back) succeeds: 1 cut-back, 2 sub-steps (a second failure would be a cut-back)
     model = scenes.bend_45(8, load=450.0).build()
     res = cj.solve_static(model, steps=1)
     assert bool(res.success)
