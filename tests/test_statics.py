@@ -260,6 +260,17 @@ def test_substeps_count_the_increments_a_cut_back_level_took():
     np.testing.assert_array_equal(equal.substeps, [1, 1])
 
 
+def test_cut_back_does_not_grow_the_increment_directly_after_a_failure():
+    # one full turn of end moment on 10 elements in one level: 1 and 1/2 fail, 1/4 converges; the next try stays at
+    # 1/4 (directly after a failure), the one after grows to 1/2, which fails again, and two more quarters land on the
+    # level: 4 increments, 3 failed attempts (growing after every success retried the half twice: 4 failures)
+    model = scenes.cantilever_end_moment(10, turns=1.0).build()
+    res = cj.solve_static(model, steps=1)
+    assert bool(res.success)
+    np.testing.assert_array_equal(res.substeps, [4])
+    np.testing.assert_array_equal(res.cutbacks, [3])
+
+
 def test_self_weight_cantilever_and_point_mass():
     """Gravity on the beams (half of each element at each end node) and on point masses, scaled by the load
     factor: tip deflection q L^4 / 8EI + W L^3 / 3EI in the linear regime (the lumped weights converge as h^2)."""
