@@ -429,6 +429,10 @@ def solve_static(
       ``benchmarks/compare_opensees.py`` (``max_cutbacks=0``, 25 iterations per step, 8 line-search steps; the
       fewest equal load steps that converge, with / without it): quarter-circle end moment of 10 elements 2 / 1,
       100 elements 3 / 11, 1000 elements 22 / 8; 45-degree bend at P = 300, 450, 600: 16 / 1, 24 / 2, 32 / 2.
+      Its shortened steps keep the residual above the starting one for many iterations, so the early divergence
+      test (still above it after ``max(8, max_iterations // 3)`` iterations) ends such attempts: the bend at
+      P = 300 in one step fails after 8 iterations with it, and converges in 34 with ``max_iterations=200``
+      (10 without it).
     - ``progress_meter``: :class:`~corojax.TextProgressMeter` or :class:`~corojax.TqdmProgressMeter` to show the
       load levels done (one host call per level); default :class:`~corojax.NoProgressMeter`.
     - ``throw``: raise :class:`SolverError` (carrying the result) when the solve fails; with ``False`` the
