@@ -120,7 +120,9 @@ def test_dof_pattern_and_slots_match_the_entry_by_entry_pattern():
         # every free-free entry is listed
         free = np.asarray(d.global_to_free.array)[element_dofs] >= 0
         assert len(entries.array) == int((free[:, :, None] & free[:, None, :]).sum())
-        rows.append(r), cols.append(c), slots.append(np.asarray(group_slots.array))
+        rows.append(r)
+        cols.append(c)
+        slots.append(np.asarray(group_slots.array))
     pattern, reference_slots = cj.linalg.SparsityPattern.from_entries(np.concatenate(rows), np.concatenate(cols), d.n_free)
     np.testing.assert_array_equal(d.pattern_rows.array, np.asarray(pattern.rows))
     np.testing.assert_array_equal(d.pattern_cols.array, np.asarray(pattern.cols))

@@ -247,28 +247,29 @@ def test_line_search_option_reaches_the_same_equilibrium():
           f"with the energy line search {np.asarray(searched.iterations).tolist()}")
 
 
-def test_substeps_count_the_increments_a_cut_back_level_took():
-    # P = 450 in one load step: the full increment fails, the half succeeds, and the second half (not grown back
-    # directly after the cut-back) succeeds: 1 cut-back, 2 sub-steps (a second failure would be a cut-back)
-    model = scenes.bend_45(8, load=450.0).build()
+@pytest.mark.parametrize(
+    "make, cutbacks, substeps",
+    [
+        # P = 450 in one load step: the full increment fails, the half succeeds, and the second half (not grown
+        # back directly after the cut-back) succeeds: 1 cut-back, 2 sub-steps (a second failure would be a cut-back)
+        (lambda: scenes.bend_45(8, load=450.0), 1, 2),
+        # one full turn of end moment on 10 elements: 1 and 1/2 fail, 1/4 converges; the next try stays at 1/4
+        # (directly after a failure), the one after grows to 1/2, which fails again, and two more quarters land on
+        # the level: 4 increments, 3 failed attempts (growing after every success retried the half twice: 4 failures)
+        (lambda: scenes.cantilever_end_moment(10, turns=1.0), 3, 4),
+    ],
+    ids=["bend_45", "end_moment_one_turn"],
+)
+def test_cut_back_counts_and_no_growth_directly_after_a_failure(make, cutbacks, substeps):
+    model = make().build()
     res = cj.solve_static(model, steps=1)
     assert bool(res.success)
-    np.testing.assert_array_equal(res.cutbacks, [1])
-    np.testing.assert_array_equal(res.substeps, [2])
-    equal = cj.solve_static(model, steps=2, max_cutbacks=0)  # the same two increments, asked for
+    np.testing.assert_array_equal(res.cutbacks, [cutbacks])
+    np.testing.assert_array_equal(res.substeps, [substeps])
+    # the increments that converged were equal: the same ones, asked for as equal steps, reach the same state
+    equal = cj.solve_static(model, steps=substeps, max_cutbacks=0)
     np.testing.assert_allclose(np.asarray(res.x), np.asarray(equal.x), atol=1e-8)
-    np.testing.assert_array_equal(equal.substeps, [1, 1])
-
-
-def test_cut_back_does_not_grow_the_increment_directly_after_a_failure():
-    # one full turn of end moment on 10 elements in one level: 1 and 1/2 fail, 1/4 converges; the next try stays at
-    # 1/4 (directly after a failure), the one after grows to 1/2, which fails again, and two more quarters land on the
-    # level: 4 increments, 3 failed attempts (growing after every success retried the half twice: 4 failures)
-    model = scenes.cantilever_end_moment(10, turns=1.0).build()
-    res = cj.solve_static(model, steps=1)
-    assert bool(res.success)
-    np.testing.assert_array_equal(res.substeps, [4])
-    np.testing.assert_array_equal(res.cutbacks, [3])
+    np.testing.assert_array_equal(equal.substeps, [1] * substeps)
 
 
 def test_self_weight_cantilever_and_point_mass():
