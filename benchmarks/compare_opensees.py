@@ -33,7 +33,8 @@ Load steps. For each code the smallest number N of equal load steps that converg
 between them can fail again: convergence need not be monotone in N; the reported N converged, the N - 1 below it
 failed where ``bisected`` is true). corojax's equal-step mode is ``solve_static(steps=N, max_cutbacks=0)`` (no
 load-increment halving, the same rule as ``LoadControl``). The second corojax row is the same with Crisfield's energy
-line search on (``line_search_steps=--line-search-steps``, default 8). The third (``mode`` "default cut-back")
+line search on (``line_search_steps=--line-search-steps``, default 8), the third with Chebyshev's second-order
+correction of each Newton step (``second_order=True``). The fourth (``mode`` "default cut-back")
 searches the same way with solve_static's default cut-back, ``max_cutbacks=10`` (an attempt that fails halves the
 load increment, at most 10 times per level, and it doubles again after each success that does not directly follow
 a failure): ``steps`` is then the number of load levels requested, ``cutbacks`` the failed attempts, and
@@ -250,12 +251,12 @@ def opensees_run(ops, model, steps: int, test: str, tol: float, increment_tol: f
 
 
 def corojax_run(model, steps: int, tol: float, max_iterations: int, max_cutbacks: int,
-                line_search_steps: int = 0) -> dict:
+                line_search_steps: int = 0, second_order: bool = False) -> dict:
     import corojax as cj  # noqa: PLC0415
 
     t0 = time.perf_counter()
     res = cj.solve_static(model, steps=steps, tol=tol, max_iterations=max_iterations, max_cutbacks=max_cutbacks,
-                          line_search_steps=line_search_steps, throw=False)
+                          line_search_steps=line_search_steps, second_order=second_order, throw=False)
     res.x.block_until_ready()
     wall = time.perf_counter() - t0
     return {"converged": bool(res.success), "steps_done": int(np.asarray(res.converged).sum()),
@@ -291,15 +292,16 @@ def _round(v, digits=5):
     return None if v is None else round(float(v), digits)
 
 
-_COMPILED: set = set()  # (problem, elements, steps, max_cutbacks, line search) corojax has compiled in this process
+_COMPILED: set = set()  # (problem, elements, steps, max_cutbacks, line search, second order) compiled in this process
 
 EQUAL, SEARCHED = "equal steps (max_cutbacks=0)", "equal steps + line search"
+SECOND = "equal steps + second-order correction"
 CUT_BACK = "default cut-back (max_cutbacks=10)"
 
 
 def compare(name, setting, factory, ops, args) -> list[dict]:
-    """The OpenSees rows, the corojax equal-step rows (without and with the line search) and the corojax default row
-    of one problem."""
+    """The OpenSees rows, the corojax equal-step rows (plain, with the line search, with the second-order correction)
+    and the corojax default row of one problem."""
     model = factory().build()
     rows = []
     base = {"problem": name, **setting, "free_dofs": int(model.dofs.n_free)}
@@ -339,14 +341,18 @@ def compare(name, setting, factory, ops, args) -> list[dict]:
         print(f"  opensees  {name} {setting} {test}: steps {n_os} tried {tried} wall {row.get('wall_s')} s",
               file=sys.stderr, flush=True)
 
-    # corojax: equal steps (no cut-back), the same with the line search, then with the default cut-back
-    for mode, cut, search in ((EQUAL, 0, 0), (SEARCHED, 0, args.line_search_steps), (CUT_BACK, 10, 0)):
+    # corojax: equal steps (no cut-back), the same with the line search and with the second-order correction, then
+    # with the default cut-back
+    modes = ((EQUAL, 0, 0, False), (SEARCHED, 0, args.line_search_steps, False), (SECOND, 0, 0, True),
+             (CUT_BACK, 10, 0, False))
+    for mode, cut, search, second in modes:
         load0 = _load_average()
-        kwargs = dict(tol=args.tol, max_iterations=args.max_iterations, max_cutbacks=cut, line_search_steps=search)
+        kwargs = dict(tol=args.tol, max_iterations=args.max_iterations, max_cutbacks=cut, line_search_steps=search,
+                      second_order=second)
         first_calls = {}
 
-        def run(n, kwargs=kwargs, first_calls=first_calls, cut=cut, search=search):
-            key = (name, setting["elements"], n, cut, search)  # bend_45 at another load: the same program
+        def run(n, kwargs=kwargs, first_calls=first_calls, cut=cut, search=search, second=second):
+            key = (name, setting["elements"], n, cut, search, second)  # bend_45 at another load: the same program
             out = corojax_run(model, n, **kwargs)
             if n not in first_calls:
                 first_calls[n] = (out["wall_s"], key not in _COMPILED)
@@ -395,6 +401,7 @@ def plot(rows: list[dict], path: str) -> None:
               for t in ("NormUnbalance", "NormDispIncr") if any(r["mode"].endswith(t) for r in rows)}
     series["corojax (equal steps)"] = ("corojax", EQUAL)
     series["corojax (equal steps + line search)"] = ("corojax", SEARCHED)
+    series["corojax (equal steps + second-order correction)"] = ("corojax", SECOND)
     series["corojax (cut-back on)"] = ("corojax", CUT_BACK)
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
     width = 0.8 / len(series)

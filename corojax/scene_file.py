@@ -61,7 +61,8 @@ force = [1.0e3, 0.0, 0.0]
 [rigid_velocity]                       # velocity, angular_velocity, center: a rigid initial motion of all nodes
 
 [analysis]                             # what `corojax run FILE` does
-type = "static"                        # static: steps, tangent (autodiff | crf | symmetric), tol, max_iterations
+type = "static"                        # static: steps, tangent (autodiff | crf | symmetric), tol, max_iterations,
+                                       #   max_cutbacks, line_search_steps, second_order (true: Chebyshev correction)
 report = "left[-1]"                    # node whose displacement is summarized (default: the last node)
 kinematics = "corotational"            # or "linear" (small rotations), any type: Scene.build(kinematics=...)
 # type = "arc_length": ds, max_steps, tangent      type = "dynamic": t_end, dt, alpha, mass (consistent | lumped),
@@ -96,7 +97,8 @@ from .sections import BeamSection
 __all__ = ["read", "write", "dumps", "ANALYSES"]
 
 ANALYSES = {
-    "static": {"steps", "tangent", "tol", "increment_tol", "max_iterations", "max_cutbacks", "line_search_steps"},
+    "static": {"steps", "tangent", "tol", "increment_tol", "max_iterations", "max_cutbacks", "line_search_steps",
+               "second_order"},
     "arc_length": {"ds", "max_steps", "tangent", "tol", "max_iterations"},
     "dynamic": {"t_end", "dt", "alpha", "mass", "damping", "save_every", "tol", "max_iterations"},
 }
@@ -411,6 +413,8 @@ def _analysis(table: Any) -> dict:
     if table.get("kinematics", "corotational") not in KINEMATICS:
         raise ValueError(f"[analysis] kinematics must be one of {', '.join(map(repr, KINEMATICS))}, "
                          f"got {table['kinematics']!r}")
+    if not isinstance(table.get("second_order", False), bool):
+        raise ValueError(f"[analysis] second_order must be true or false, got {table['second_order']!r}")
     if kind == "dynamic" and "damping" in table:
         _check_keys(table["damping"], "[analysis] damping", set(), {"mass", "stiffness"})
     return {"type": kind, **{k: v for k, v in table.items() if k != "type"}}

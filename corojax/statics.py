@@ -173,6 +173,32 @@ def _increment_norm(model: Model, du: Array) -> Array:
     return jnp.maximum(trans, rots)
 
 
+# Chebyshev's correction is used only while it is at most this fraction of the Newton step it corrects (scaled
+# max-norms): a larger one means the Taylor series of the update is not converging there
+_SECOND_ORDER_LIMIT = 0.5
+
+
+def _residual_curvature(model: Model, x, q, lam, du: Float[Array, " free"]) -> Float[Array, " free"]:
+    """Second derivative ``d^2/dt^2 r(x, q (+) t du)`` at ``t = 0`` of the free-dof residual along the update
+    ``t du`` (applied as in :func:`corojax.assembly.apply_increment`: positions added, rotations composed in the
+    node frames): central differences at ``t = +-h``, ``h = eps^(1/3)``, of the exact first derivative (forward
+    mode; one copy of it in the program, looped over the two points), relative error ~1e-10 in float64. Forward over
+    forward autodiff is exact, but alone it compiled in 9.2 s against 4.3 s for this on the 45-degree bend (the
+    two points as two separate calls: 7.4 s)."""
+    one = jnp.ones((), du.dtype)
+    h = float(jnp.finfo(du.dtype).eps) ** (1.0 / 3.0)
+
+    def along(t):
+        xt, qt = assembly.apply_increment(model, x, q, t * du)
+        return assembly.residual(model, xt, qt, lam)
+
+    def slope(t):
+        return jax.jvp(along, (t,), (one,))[1]
+
+    up, down = jax.lax.map(slope, jnp.asarray([h, -h], du.dtype))
+    return (up - down) / (2.0 * h)
+
+
 class _Newton(eqx.Module):
     """One Newton-Raphson solve at a fixed load factor (compiled ``while_loop``).
 
@@ -188,6 +214,7 @@ class _Newton(eqx.Module):
     increment_tol: float
     max_iterations: int
     line_search_steps: int
+    second_order: bool = False
 
     def __call__(self, model, solver_state, force_scale, x, q, lam):
         dtype = x.dtype
@@ -219,6 +246,8 @@ class _Newton(eqx.Module):
                 du = self.linear_solver.solve(solver_state, values, -r)
                 singular = ~jnp.all(jnp.isfinite(du))
                 du = jnp.where(singular, jnp.zeros_like(du), du)
+                if self.second_order:
+                    du = self._second_order(model, solver_state, values, x, q, lam, du)
                 return self._line_search(model, x, q, lam, r, du), singular
 
             def no_correction(_):
@@ -233,6 +262,14 @@ class _Newton(eqx.Module):
         x, q, _, it, done, status, hist = jax.lax.while_loop(cond, body, init)
         status = RESULTS.where(done | (status != RESULTS.successful), status, RESULTS.newton_failed)
         return x, q, it, status, hist
+
+    def _second_order(self, model, solver_state, values, x, q, lam, du):
+        """``du + d2``, Chebyshev's correction ``K d2 = -r''(du, du) / 2`` (:func:`_residual_curvature`, the same
+        tangent and solver), or ``du`` alone where ``d2`` is not finite or larger than ``_SECOND_ORDER_LIMIT``
+        times ``du``."""
+        d2 = self.linear_solver.solve(solver_state, values, -0.5 * _residual_curvature(model, x, q, lam, du))
+        small = _increment_norm(model, d2) <= _SECOND_ORDER_LIMIT * _increment_norm(model, du)  # (False for NaN)
+        return du + jnp.where(jnp.all(jnp.isfinite(d2)) & small, d2, jnp.zeros_like(d2))
 
     def _line_search(self, model, x, q, lam, r, du):
         """The increment to apply: ``du``, or ``alpha du`` from Crisfield's line search when it is switched on."""
@@ -280,13 +317,16 @@ def _solve_static(
     max_cutbacks: int,
     line_search_steps: int,
     progress_meter: AbstractProgressMeter = NoProgressMeter(),
+    second_order: bool = False,
 ) -> StaticResult:
     dtype = model.x0.dtype
     # Newton runs without derivatives; the result is made differentiable at the end (implicit function theorem)
     model_in = model
     model = jax.lax.stop_gradient(model)
     # Newton corrections need no refined solves: the residual decides convergence (``for_newton``)
-    newton = _Newton(tangent, linear_solver.for_newton(), tol, increment_tol, max_iterations, line_search_steps)
+    newton = _Newton(
+        tangent, linear_solver.for_newton(), tol, increment_tol, max_iterations, line_search_steps, second_order
+    )
     solver_state = linear_solver.init(model.dofs.pattern())
     force_scale = _force_scale(model)
     nominal = 1.0 / steps
@@ -395,6 +435,7 @@ def solve_static(
     line_search_steps: int = 0,
     progress_meter: AbstractProgressMeter = NoProgressMeter(),
     throw: bool = True,
+    second_order: bool = False,
 ) -> StaticResult:
     """Nonlinear static equilibrium under dead loads scaled by a load factor from 0 to 1.
 
@@ -437,6 +478,19 @@ def solve_static(
       load levels done (one host call per level); default :class:`~corojax.NoProgressMeter`.
     - ``throw``: raise :class:`SolverError` (carrying the result) when the solve fails; with ``False`` the
       failure is only reported in ``status`` (use this under ``vmap``).
+    - ``second_order``: add Chebyshev's correction to every Newton step ``du``: ``K d2 = -r''(du, du) / 2``, the
+      second derivative of the residual along the update ``t du`` (central differences of its exact forward-mode
+      derivative at ``t = +-eps^(1/3)``), solved with the same tangent; ``d2`` is used only where it is at most half
+      of ``du`` (scaled max-norms). The plain Newton step moves positions along straight lines while it turns the
+      rotations exactly; on fine meshes this tilts each short element's chord against its end rotations and the
+      first iteration of a large load step lands far from equilibrium (the quarter-circle end moment of 1,000
+      elements: residual 16 -> 2.4e6 in 8 steps; 1.25e6 with the correction, then 7e2, where plain Newton stays
+      above 1e3 for 4 more iterations). Measured 2026-12-15 (``max_cutbacks=0``, 25 iterations per step): that
+      problem in 2 equal steps (10 iterations each) instead of 8 (11 each; OpenSees needs 8 too), 100 elements in
+      2 instead of 11; the 45-degree bend in the same 1 to 2 steps with fewer iterations (P = 600, 2 steps: 7 + 6
+      instead of 10 + 7). Cost: two residual derivatives and one more solve per iteration (at 1,000 elements
+      0.076 s per iteration instead of 0.051 s) and a larger program (the bend's ``solve_static`` compiles in 9.7 s
+      instead of 4.8 s). Off by default. The equilibrium found is the same (the convergence test is unchanged).
 
     A model whose supports leave a rigid-body motion free raises ``ValueError`` naming it before anything is
     compiled (:func:`corojax.validation.check_mechanism`; skipped when the positions are traced, then the solve
@@ -482,6 +536,7 @@ def solve_static(
             int(max_cutbacks),
             int(line_search_steps),
             progress_meter,
+            bool(second_order),
         )
     if throw:
         result = _raise_if_failed(result)

@@ -154,6 +154,8 @@ def _read_and_build(text):
         ("[analysis]\ntype = 'modal'\n", "type must be one of static, arc_length, dynamic"),
         ("[analysis]\ntype = 'dynamic'\ndt = 0.1\n", "missing key(s) t_end"),
         ("[analysis]\nsteps = 4\nstep = 3\n", "unknown key(s) step"),
+        ("[analysis]\nsecond_order = 'yes'\n", "second_order must be true or false, got 'yes'"),
+        ("[analysis]\ntype = 'arc_length'\nds = 0.1\nsecond_order = true\n", "unknown key(s) second_order"),
         ("nodes = 3\n", "nodes must be an array of tables"),
         ("x = [1, 2\n", "malformed TOML"),
     ],
@@ -161,6 +163,11 @@ def _read_and_build(text):
 def test_bad_files_raise_value_errors_naming_the_problem(body, message):
     with pytest.raises(ValueError, match="<text>: .*" + message.replace("(", r"\(").replace(")", r"\)")):
         scene_file.read("\n" + body)
+
+
+def test_static_analysis_settings_are_read_as_given():
+    _, analysis = scene_file.read("\n[analysis]\nsteps = 2\nmax_cutbacks = 0\nsecond_order = true\n")
+    assert analysis == {"type": "static", "steps": 2, "max_cutbacks": 0, "second_order": True}
 
 
 def test_missing_file_and_traced_values():

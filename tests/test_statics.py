@@ -272,6 +272,68 @@ def test_cut_back_counts_and_no_growth_directly_after_a_failure(make, cutbacks, 
     np.testing.assert_array_equal(equal.substeps, [1] * substeps)
 
 
+def test_second_order_correction_term_and_its_safeguard():
+    """The second derivative of the residual along an update (forward over forward autodiff) against central
+    differences of the residual, at a bent state of the 45-degree bend along a random update; and
+    ``_Newton._second_order`` adds Chebyshev's term for a small update and drops it (returns the Newton step
+    unchanged) where the term exceeds half the step (the full first step of P = 600 from the straight state)."""
+    model = scenes.bend_45(8, load=600.0).build()
+    curvature_of = eqx.filter_jit(statics._residual_curvature)
+    residual_of = eqx.filter_jit(cj.assembly.residual)
+    bent = cj.solve_static(model, steps=2)
+    lam = jnp.asarray(0.5)
+    du = 0.05 * jax.random.normal(jax.random.PRNGKey(3), (model.dofs.n_free,), model.dtype)
+
+    def r(t):
+        x, q = cj.assembly.apply_increment(model, bent.x, bent.q, t * du)
+        return np.asarray(residual_of(model, x, q, lam))
+
+    curvature = np.asarray(curvature_of(model, bent.x, bent.q, lam, du))
+    h = 1e-3
+    fd = (r(h) - 2.0 * r(0.0) + r(-h)) / h**2
+    scale = np.max(np.abs(curvature))
+    assert scale > 0.0
+    np.testing.assert_allclose(curvature, fd, rtol=0, atol=1e-5 * scale)
+
+    solver = cj.Dense()
+    state = solver.init(model.dofs.pattern())
+    lam = jnp.asarray(1.0)
+    x0, q0 = model.x0, model.q0
+    r0, values = cj.assembly.residual_and_tangent(model, x0, q0, lam, cj.AutodiffTangent())
+    newton = statics._Newton(cj.AutodiffTangent(), solver, 1e-8, 1e-6, 25, 0, True)
+    second_order = eqx.filter_jit(newton._second_order)
+    step = solver.solve(state, values, -r0)
+    for du, kept in [(1e-3 * step, True), (step, False)]:
+        d2 = solver.solve(state, values, -0.5 * curvature_of(model, x0, q0, lam, du))
+        ratio = float(statics._increment_norm(model, d2) / statics._increment_norm(model, du))
+        assert (ratio <= statics._SECOND_ORDER_LIMIT) == kept, ratio
+        out = np.asarray(second_order(model, state, values, x0, q0, lam, du))
+        if kept:
+            assert ratio > 1e-6  # the term is there (about 1e-3 of the full step's ~0.9)
+            np.testing.assert_allclose(out, np.asarray(du + d2), rtol=1e-12, atol=0)
+        else:
+            np.testing.assert_array_equal(out, np.asarray(du))
+
+
+def test_second_order_correction_cuts_the_load_steps_and_reaches_the_same_equilibrium():
+    """``second_order=True``: the quarter-circle end moment on 100 elements in 2 equal load steps (plain Newton
+    fails there: it needs 11, measured with benchmarks/compare_opensees.py), exact at the nodes; solved as a batch
+    (vmap) of two sections whose moments roll them into the same circle."""
+    n = 100
+    sections = [cj.BeamSection.rectangle(E=E, nu=0.0, width=0.1, height=0.1) for E in (1.0e7, 3.0e7)]
+    models = [scenes.cantilever_end_moment(n, turns=0.25, section=sec).build() for sec in sections]
+    plain = cj.solve_static(models[0], steps=2, max_cutbacks=0, throw=False)
+    assert not bool(plain.success)
+    corrected = cj.batch.solve_static(cj.batch.stack(models), steps=2, max_cutbacks=0, second_order=True)
+    exact = scenes.cantilever_end_moment_solution(n, 0.25)
+    for k in range(2):
+        item = cj.batch.item(corrected, k)
+        assert bool(item.success)
+        np.testing.assert_allclose(np.asarray(item.x), exact, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(item.substeps, [1, 1])
+    print(f"\nend moment, 100 elements, 2 steps: iterations per step {np.asarray(corrected.iterations).tolist()}")
+
+
 def test_self_weight_cantilever_and_point_mass():
     """Gravity on the beams (half of each element at each end node) and on point masses, scaled by the load
     factor: tip deflection q L^4 / 8EI + W L^3 / 3EI in the linear regime (the lumped weights converge as h^2)."""
