@@ -31,7 +31,8 @@ def _n_elements(model) -> int:
     return (model.beams.count if model.beams is not None else 0) + sum(g.count for g in model.solids)
 
 
-def _static_report(label: str, model, result, steps: int, tangent: str, tip: int, seconds: float, args) -> int:
+def _static_report(label: str, model, result, steps: int, tangent: str, second_order: bool, tip: int, seconds: float,
+                   args) -> int:
     """Print (or JSON-dump) a static solve's summary; the exit code."""
     import numpy as np
 
@@ -44,6 +45,7 @@ def _static_report(label: str, model, result, steps: int, tangent: str, tip: int
         "free_dofs": model.dofs.n_free,
         "steps": steps,
         "tangent": tangent,
+        "second_order": second_order,
         "kinematics": model.kinematics,
         "success": bool(result.success),
         "message": result.message,
@@ -188,8 +190,9 @@ def _run(args) -> int:
     steps = 10 if args.steps is None else args.steps
     tangent = args.tangent or "autodiff"
     result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False,
-                                                     progress_meter=_meter(args)))
-    return _static_report(args.scene, model, result, steps, tangent, model.n_nodes - 1, seconds, args)
+                                                     progress_meter=_meter(args), second_order=args.second_order))
+    return _static_report(args.scene, model, result, steps, tangent, args.second_order, model.n_nodes - 1, seconds,
+                          args)
 
 
 def _run_file(args) -> int:
@@ -204,6 +207,8 @@ def _run_file(args) -> int:
     model = scene.build(kinematics=args.kinematics or file_kinematics)
     tip = analysis.pop("report", model.n_nodes - 1)
     kind = analysis.pop("type")
+    if args.second_order and kind != "static":
+        raise ValueError(f"--second-order applies to static analyses; this file's [analysis] type is {kind!r}")
     if kind == "dynamic":
         damping = analysis.get("damping")
         settings, traj, seconds = _integrate(
@@ -218,9 +223,10 @@ def _run_file(args) -> int:
         path, seconds = _timed(lambda: cj.arc_length(model, tangent=_tangent(tangent), throw=False, **analysis))
         return _arc_report(label, model, path, tip, seconds, args)
     steps = int(analysis.pop("steps", 10)) if args.steps is None else args.steps
+    analysis["second_order"] = bool(args.second_order or analysis.get("second_order", False))
     result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False,
                                                      progress_meter=_meter(args), **analysis))
-    return _static_report(label, model, result, steps, tangent, tip, seconds, args)
+    return _static_report(label, model, result, steps, tangent, analysis["second_order"], tip, seconds, args)
 
 
 def _arc_report(label: str, model, path, tip: int, seconds: float, args) -> int:
@@ -306,6 +312,9 @@ def main(argv=None) -> int:
     run.add_argument("--tangent", choices=["autodiff", "crf", "symmetric"], default=None, help="default autodiff")
     run.add_argument("--kinematics", choices=KINEMATICS, default=None,
                      help="default corotational (or the file's); linear: small rotations only")
+    run.add_argument("--second-order", action="store_true",
+                     help="Chebyshev's second-order correction of each Newton step (static; or the file's "
+                     "second_order): fewer load steps on fine meshes, about twice the compile time")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the deformed shape")
     run.add_argument("--progress", action="store_true", help="show the load levels done on stderr (default: when"

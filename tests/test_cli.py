@@ -164,3 +164,27 @@ kinematics = "linear"
     assert cli.main(["run", str(scene)]) == 2
     err = capsys.readouterr().err
     assert "kinematics" in err and err.count("\n") == 1, err
+
+
+def test_second_order_flag_and_its_misuse(capsys, monkeypatch):
+    """`--second-order` reaches solve_static and the JSON summary (the solve itself runs without it here: its
+    mechanics are tests/test_statics.py's, and its program compiles for 10-20 s); on a dynamic scene file it is a
+    one-line error."""
+    import corojax
+
+    calls = []
+    solve_static = corojax.solve_static
+
+    def recording(*args, second_order=False, **kwargs):
+        calls.append(second_order)
+        return solve_static(*args, **kwargs)
+
+    monkeypatch.setattr(corojax, "solve_static", recording)
+    assert cli.main(["run", "cantilever-tip-load", "--steps", "1", "--second-order", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert calls == [True] and out["second_order"] is True and out["success"]
+    assert cli.main(["run", "cantilever-tip-load", "--steps", "1", "--json"]) == 0
+    assert calls == [True, False] and json.loads(capsys.readouterr().out)["second_order"] is False
+    assert cli.main(["run", str(EXAMPLES / "pendulum.toml"), "--second-order"]) == 2
+    err = capsys.readouterr().err
+    assert "--second-order applies to static analyses" in err and err.count("\n") == 1, err

@@ -273,14 +273,15 @@ def test_cut_back_counts_and_no_growth_directly_after_a_failure(make, cutbacks, 
 
 
 def test_second_order_correction_term_and_its_safeguard():
-    """The second derivative of the residual along an update (forward over forward autodiff) against central
-    differences of the residual, at a bent state of the 45-degree bend along a random update; and
+    """The second derivative of the residual along an update (central differences of its forward-mode derivative)
+    against central second differences of the residual itself, at a bent state of the 45-degree bend along a random
+    update; and
     ``_Newton._second_order`` adds Chebyshev's term for a small update and drops it (returns the Newton step
     unchanged) where the term exceeds half the step (the full first step of P = 600 from the straight state)."""
     model = scenes.bend_45(8, load=600.0).build()
     curvature_of = eqx.filter_jit(statics._residual_curvature)
     residual_of = eqx.filter_jit(cj.assembly.residual)
-    bent = cj.solve_static(model, steps=2)
+    bent = cj.solve_static(model, steps=4)  # (the program of test_line_search_option_reaches_the_same_equilibrium)
     lam = jnp.asarray(0.5)
     du = 0.05 * jax.random.normal(jax.random.PRNGKey(3), (model.dofs.n_free,), model.dtype)
 
@@ -299,17 +300,18 @@ def test_second_order_correction_term_and_its_safeguard():
     state = solver.init(model.dofs.pattern())
     lam = jnp.asarray(1.0)
     x0, q0 = model.x0, model.q0
-    r0, values = cj.assembly.residual_and_tangent(model, x0, q0, lam, cj.AutodiffTangent())
+    r0, values = eqx.filter_jit(cj.assembly.residual_and_tangent)(model, x0, q0, lam, cj.AutodiffTangent())
     newton = statics._Newton(cj.AutodiffTangent(), solver, 1e-8, 1e-6, 25, 0, True)
     second_order = eqx.filter_jit(newton._second_order)
-    step = solver.solve(state, values, -r0)
+    solve = eqx.filter_jit(solver.solve)
+    step = solve(state, values, -r0)
     for du, kept in [(1e-3 * step, True), (step, False)]:
-        d2 = solver.solve(state, values, -0.5 * curvature_of(model, x0, q0, lam, du))
+        d2 = solve(state, values, -0.5 * curvature_of(model, x0, q0, lam, du))
         ratio = float(statics._increment_norm(model, d2) / statics._increment_norm(model, du))
         assert (ratio <= statics._SECOND_ORDER_LIMIT) == kept, ratio
         out = np.asarray(second_order(model, state, values, x0, q0, lam, du))
         if kept:
-            assert ratio > 1e-6  # the term is there (about 1e-3 of the full step's ~0.9)
+            assert ratio > 1e-6  # the term is there (it scales with the step: 1e-3 of the full step's ratio)
             np.testing.assert_allclose(out, np.asarray(du + d2), rtol=1e-12, atol=0)
         else:
             np.testing.assert_array_equal(out, np.asarray(du))
