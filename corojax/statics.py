@@ -31,8 +31,8 @@ class RESULTS(eqx.Enumeration):
     successful = ""
     newton_failed = (
         "Newton-Raphson did not converge, even with the load increment cut back to its smallest (max_cutbacks). "
-        "Try more load steps, a larger max_iterations, second_order=True (fine meshes under large rotations), or "
-        "arc_length if the load passes a limit point."
+        "Try more load steps, a larger max_iterations, second_order=True (solve_static: fine meshes under large "
+        "rotations), or arc_length if the load passes a limit point."
     )
     singular_tangent = (
         "The tangent stiffness is singular (the linear solve gave non-finite values): the structure may be a "
