@@ -179,6 +179,17 @@ def _increment_norm(model: Model, du: Array) -> Array:
 _SECOND_ORDER_LIMIT = 0.5
 
 
+def _residual_along(model: Model, x, q, lam, du: Float[Array, " free"]):
+    """``t -> r(x, q (+) t du)``: the free-dof residual after the update ``t du`` (as
+    :func:`corojax.assembly.apply_increment` applies it)."""
+
+    def along(t):
+        xt, qt = assembly.apply_increment(model, x, q, t * du)
+        return assembly.residual(model, xt, qt, lam)
+
+    return along
+
+
 def _residual_curvature(model: Model, x, q, lam, du: Float[Array, " free"]) -> Float[Array, " free"]:
     """Second derivative ``d^2/dt^2 r(x, q (+) t du)`` at ``t = 0`` of the free-dof residual along the update
     ``t du`` (applied as in :func:`corojax.assembly.apply_increment`: positions added, rotations composed in the
@@ -188,10 +199,7 @@ def _residual_curvature(model: Model, x, q, lam, du: Float[Array, " free"]) -> F
     two points as two separate calls: 7.4 s)."""
     one = jnp.ones((), du.dtype)
     h = float(jnp.finfo(du.dtype).eps) ** (1.0 / 3.0)
-
-    def along(t):
-        xt, qt = assembly.apply_increment(model, x, q, t * du)
-        return assembly.residual(model, xt, qt, lam)
+    along = _residual_along(model, x, q, lam, du)
 
     def slope(t):
         return jax.jvp(along, (t,), (one,))[1]
@@ -215,7 +223,7 @@ class _Newton(eqx.Module):
     increment_tol: float
     max_iterations: int
     line_search_steps: int
-    second_order: bool = False
+    second_order: bool
 
     def __call__(self, model, solver_state, force_scale, x, q, lam):
         dtype = x.dtype
@@ -269,18 +277,16 @@ class _Newton(eqx.Module):
         tangent and solver), or ``du`` alone where ``d2`` is not finite or larger than ``_SECOND_ORDER_LIMIT``
         times ``du``."""
         d2 = self.linear_solver.solve(solver_state, values, -0.5 * _residual_curvature(model, x, q, lam, du))
-        small = _increment_norm(model, d2) <= _SECOND_ORDER_LIMIT * _increment_norm(model, du)  # (False for NaN)
-        return du + jnp.where(jnp.all(jnp.isfinite(d2)) & small, d2, jnp.zeros_like(d2))
+        # (False where d2 holds a NaN or an inf: its norm is then NaN or inf)
+        small = _increment_norm(model, d2) <= _SECOND_ORDER_LIMIT * _increment_norm(model, du)
+        return du + jnp.where(small, d2, jnp.zeros_like(d2))
 
     def _line_search(self, model, x, q, lam, r, du):
         """The increment to apply: ``du``, or ``alpha du`` from Crisfield's line search when it is switched on."""
         if self.line_search_steps == 0:
             return du
         one = jnp.asarray(1.0, du.dtype)
-
-        def trial(alpha):
-            xt, qt = assembly.apply_increment(model, x, q, alpha * du)
-            return assembly.residual(model, xt, qt, lam)
+        trial = _residual_along(model, x, q, lam, du)
 
         # Crisfield's line search on the energy slope s(alpha) = du . r(alpha): s(0) = -du.K du < 0. Keep the full
         # step unless the slope changed sign and grew past |s(0)| / 2; then regula falsi on s.
