@@ -6,7 +6,8 @@ Problems (``problem`` of each record):
 - ``bend_45``: ``cj.scenes.bend_45`` (tip load 600). Default: 8 elements, ``AutodiffTangent``, 4 load steps,
   ``tol = 1e-8`` (``increment_tol = 1e-6``), float64, co-rotational kinematics. Knobs: ``elements`` 4 / 8 / 16 /
   32, ``tangent``, ``steps`` 1 / 2 / 4 / 8 / 16, ``tol`` 1e-4 ... 1e-10 (``increment_tol = 100 tol``, the default
-  ratio), ``dtype``, ``kinematics`` corotational / linear (``Scene.build(kinematics=...)``), at the full load
+  ratio), ``dtype``, ``newton`` plain / line search (``line_search_steps=8``) / second order
+  (``second_order=True``), ``kinematics`` corotational / linear (``Scene.build(kinematics=...)``), at the full load
   (large rotations) and at 1 % of it (``problem`` ``bend_45_small``, its own 64-element CR reference; only the
   kinematics rows), where the linear model is accurate to O(load). Error: ``|tip - tip_ref| / |tip_ref - tip_0|`` (relative to the tip's travel), reference 64 elements,
   float64, ``tol = 1e-12``; ``solver_error``: the same against the 8-element solve at ``tol = 1e-10`` (what the
@@ -63,6 +64,7 @@ from _common import emit, machine  # noqa: E402
 
 TANGENTS = {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}
 DTYPES = {"float64": jnp.float64, "float32": jnp.float32}
+NEWTON = {"plain": {}, "line search": {"line_search_steps": 8}, "second order": {"second_order": True}}
 STATUS_NAMES = ("successful", "newton_failed", "singular_tangent", "nonfinite_residual", "invalid_model",
                 "step_failed", "max_steps_reached", "integration_failed")
 
@@ -94,10 +96,10 @@ def log(record: dict) -> None:
 
 
 def bend_solve(n: int, tangent: str, steps: int, tol: float | None, dtype: str, repeats: int,
-               kinematics: str = "corotational", load: float = 600.0):
+               kinematics: str = "corotational", load: float = 600.0, newton: str = "plain"):
     model = cj.scenes.bend_45(n=n, load=load).build(dtype=DTYPES[dtype], kinematics=kinematics)
     kw = dict(steps=steps, tangent=TANGENTS[tangent], tol=tol, increment_tol=None if tol is None else 100.0 * tol,
-              throw=False)
+              throw=False, **NEWTON[newton])
     res, first, run = timed(lambda: cj.solve_static(model, **kw), repeats)
     return model, res, first, run
 
@@ -106,13 +108,15 @@ def bend(args, load_factor: float = 1.0) -> tuple[list[dict], dict]:
     quick = args.quick
     problem = "bend_45" if load_factor == 1.0 else "bend_45_small"
     load = 600.0 * load_factor
-    default = dict(elements=8, tangent="autodiff", steps=4, tol=1e-8, dtype="float64", kinematics="corotational")
+    default = dict(elements=8, tangent="autodiff", steps=4, tol=1e-8, dtype="float64", kinematics="corotational",
+                   newton="plain")
     knobs = {
         "elements": [4, 8] if quick else [4, 8, 16, 32],
         "tangent": ["autodiff", "crf"] if quick else ["autodiff", "crf", "symmetric"],
         "steps": [2, 4] if quick else [1, 2, 4, 8, 16],
         "tol": [1e-4, 1e-8] if quick else [1e-4, 1e-6, 1e-8, 1e-10],
         "dtype": ["float64", "float32"],
+        "newton": list(NEWTON),
         "kinematics": ["corotational", "linear"],
     }
     if load_factor != 1.0:  # the small-load variant: only the kinematics rows
@@ -134,7 +138,7 @@ def bend(args, load_factor: float = 1.0) -> tuple[list[dict], dict]:
             key = tuple(s.values())
             if key not in cache:
                 _, res, first, run = bend_solve(s["elements"], s["tangent"], s["steps"], s["tol"], s["dtype"],
-                                                args.repeats, s["kinematics"], load)
+                                                args.repeats, s["kinematics"], load, s["newton"])
                 cache[key] = (res, first, run)
             res, first, run = cache[key]
             tip = np.asarray(res.x[-1], dtype=np.float64)
