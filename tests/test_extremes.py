@@ -48,12 +48,7 @@ def test_end_moment_five_full_turns():
     [
         (0.45, (0.0, 0.0, 1.0)),
         (0.99, (0.0, 1.0, 0.0)),
-        pytest.param(0.95, (0.0, 0.0, 1.0), marks=pytest.mark.xfail(
-            strict=True, raises=cj.SolverError,
-            reason="measured: Newton fails at load factor 0.526, where the end nodes are exactly pi apart: the "
-                   "floating frame's torsion hint, the sum of the two nodes' y axes (as in Chrono), vanishes when "
-                   "they turn pi apart about an axis normal to y (here the elements' z); the same roll-up about "
-                   "their y axis reaches 0.99 turns (the case above). Known limit, see the robustness report")),
+        (0.95, (0.0, 0.0, 1.0)),
     ],
 )
 def test_element_local_rotations_near_pi(turns, up):
