@@ -207,8 +207,9 @@ def _run_file(args) -> int:
     model = scene.build(kinematics=args.kinematics or file_kinematics)
     tip = analysis.pop("report", model.n_nodes - 1)
     kind = analysis.pop("type")
-    if args.second_order and kind != "static":
-        raise ValueError(f"--second-order applies to static analyses; this file's [analysis] type is {kind!r}")
+    if args.second_order and kind == "dynamic":
+        raise ValueError(f"--second-order applies to static and arc-length analyses; this file's [analysis] type is "
+                         f"{kind!r}")
     if kind == "dynamic":
         damping = analysis.get("damping")
         settings, traj, seconds = _integrate(
@@ -219,17 +220,17 @@ def _run_file(args) -> int:
         return _dynamic_report(label, model, traj, settings, tip, seconds, args)
     tangent = args.tangent or analysis.pop("tangent", "autodiff")
     analysis.pop("tangent", None)
+    analysis["second_order"] = bool(args.second_order or analysis.get("second_order", False))
     if kind == "arc_length":
         path, seconds = _timed(lambda: cj.arc_length(model, tangent=_tangent(tangent), throw=False, **analysis))
-        return _arc_report(label, model, path, tip, seconds, args)
+        return _arc_report(label, model, path, tip, analysis["second_order"], seconds, args)
     steps = int(analysis.pop("steps", 10)) if args.steps is None else args.steps
-    analysis["second_order"] = bool(args.second_order or analysis.get("second_order", False))
     result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False,
                                                      progress_meter=_meter(args), **analysis))
     return _static_report(label, model, result, steps, tangent, analysis["second_order"], tip, seconds, args)
 
 
-def _arc_report(label: str, model, path, tip: int, seconds: float, args) -> int:
+def _arc_report(label: str, model, path, tip: int, second_order: bool, seconds: float, args) -> int:
     import numpy as np
 
     n = int(path.n_steps)
@@ -242,6 +243,7 @@ def _arc_report(label: str, model, path, tip: int, seconds: float, args) -> int:
         "success": bool(path.success),
         "message": path.message,
         "steps": n,
+        "second_order": second_order,
         "max_load_factor": float(lam.max()) if n else 0.0,
         "final_load_factor": float(lam[-1]) if n else 0.0,
         "tip_node": tip,
@@ -313,8 +315,8 @@ def main(argv=None) -> int:
     run.add_argument("--kinematics", choices=KINEMATICS, default=None,
                      help="default corotational (or the file's); linear: small rotations only")
     run.add_argument("--second-order", action="store_true",
-                     help="Chebyshev's second-order correction of each Newton step (static; or the file's "
-                     "second_order): fewer load steps on fine meshes, about twice the compile time")
+                     help="Chebyshev's second-order correction of each Newton step (static and arc-length; or "
+                     "the file's second_order): fewer load steps on fine meshes, about twice the compile time")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--plot", metavar="FILE", default=None, help="write a PNG of the deformed shape")
     run.add_argument("--progress", action="store_true", help="show the load levels done on stderr (default: when"

@@ -65,8 +65,9 @@ type = "static"                        # static: steps, tangent (autodiff | crf 
                                        #   max_cutbacks, line_search_steps, second_order (true: Chebyshev correction)
 report = "left[-1]"                    # node whose displacement is summarized (default: the last node)
 kinematics = "corotational"            # or "linear" (small rotations), any type: Scene.build(kinematics=...)
-# type = "arc_length": ds, max_steps, tangent      type = "dynamic": t_end, dt, alpha, mass (consistent | lumped),
-# damping = {mass = a0, stiffness = a1} (Rayleigh), save_every
+# type = "arc_length": ds, max_steps, tangent, second_order
+# type = "dynamic": t_end, dt, alpha, mass (consistent | lumped), damping = {mass = a0, stiffness = a1} (Rayleigh),
+#   save_every
 ```
 
 **Node references** (``node``, ``start``, ``end``, ``points`` entries, ``report``): an integer id (nodes are
@@ -99,7 +100,7 @@ __all__ = ["read", "write", "dumps", "ANALYSES"]
 ANALYSES = {
     "static": {"steps", "tangent", "tol", "increment_tol", "max_iterations", "max_cutbacks", "line_search_steps",
                "second_order"},
-    "arc_length": {"ds", "max_steps", "tangent", "tol", "max_iterations"},
+    "arc_length": {"ds", "max_steps", "tangent", "tol", "max_iterations", "second_order"},
     "dynamic": {"t_end", "dt", "alpha", "mass", "damping", "save_every", "tol", "max_iterations"},
 }
 _TOP = {"title", "gravity", "sections", "materials", "nodes", "lines", "polylines", "arcs", "beams", "solids", "ties",

@@ -179,27 +179,27 @@ def _increment_norm(model: Model, du: Array) -> Array:
 _SECOND_ORDER_LIMIT = 0.5
 
 
-def _residual_along(model: Model, x, q, lam, du: Float[Array, " free"]):
-    """``t -> r(x, q (+) t du)``: the free-dof residual after the update ``t du`` (as
-    :func:`corojax.assembly.apply_increment` applies it)."""
+def _residual_along(model: Model, x, q, lam, du: Float[Array, " free"], dlam=None):
+    """``t -> r(x, q (+) t du, lam + t dlam)``: the free-dof residual after the update ``t du`` (as
+    :func:`corojax.assembly.apply_increment` applies it) and the load factor ``lam + t dlam`` (``dlam`` None: 0)."""
 
     def along(t):
         xt, qt = assembly.apply_increment(model, x, q, t * du)
-        return assembly.residual(model, xt, qt, lam)
+        return assembly.residual(model, xt, qt, lam if dlam is None else lam + t * dlam)
 
     return along
 
 
-def _residual_curvature(model: Model, x, q, lam, du: Float[Array, " free"]) -> Float[Array, " free"]:
-    """Second derivative ``d^2/dt^2 r(x, q (+) t du)`` at ``t = 0`` of the free-dof residual along the update
-    ``t du`` (applied as in :func:`corojax.assembly.apply_increment`: positions added, rotations composed in the
-    node frames): central differences at ``t = +-h``, ``h = eps^(1/3)``, of the exact first derivative (forward
-    mode; one copy of it in the program, looped over the two points), relative error ~1e-10 in float64. Forward over
-    forward autodiff is exact, but alone it compiled in 9.2 s against 4.3 s for this on the 45-degree bend (the
-    two points as two separate calls: 7.4 s)."""
+def _residual_curvature(model: Model, x, q, lam, du: Float[Array, " free"], dlam=None) -> Float[Array, " free"]:
+    """Second derivative ``d^2/dt^2 r(x, q (+) t du, lam + t dlam)`` at ``t = 0`` of the free-dof residual along the
+    update ``t du`` (applied as in :func:`corojax.assembly.apply_increment`: positions added, rotations composed in
+    the node frames) and the load factor ``lam + t dlam`` (``dlam`` None: fixed): central differences at ``t = +-h``,
+    ``h = eps^(1/3)``, of the exact first derivative (forward mode; one copy of it in the program, looped over the
+    two points), relative error ~1e-10 in float64. Forward over forward autodiff is exact, but alone it compiled in
+    9.2 s against 4.3 s for this on the 45-degree bend (the two points as two separate calls: 7.4 s)."""
     one = jnp.ones((), du.dtype)
     h = float(jnp.finfo(du.dtype).eps) ** (1.0 / 3.0)
-    along = _residual_along(model, x, q, lam, du)
+    along = _residual_along(model, x, q, lam, du, dlam)
 
     def slope(t):
         return jax.jvp(along, (t,), (one,))[1]
@@ -602,6 +602,7 @@ def _arc_length(
     ds_max_factor: float,
     psi: float,
     max_load_factor: float | None,
+    second_order: bool = False,
 ) -> ArcLengthPath:
     dtype = model.x0.dtype
     model_in = model
@@ -617,19 +618,36 @@ def _arc_length(
         values = assembly.tangent_values(model, x, q, lam, tangent)
         f_ref = assembly.external_force(model, q, jnp.asarray(1.0, x.dtype))[free]
         both = jax.vmap(lambda b: linear_solver.solve(state, values, b))(jnp.stack([-r, f_ref]))
-        return both[0], both[1]
+        return both[0], both[1], values
 
     def translations(x):
         return jnp.concatenate([x, jnp.zeros_like(x)], axis=1).reshape(-1)[free] * mask.astype(x.dtype)
 
-    def corrector(x, q, lam, r, base, lam0, ds_k, model=model):
-        """Newton correction ``(du, dlam)`` of equilibrium + the spherical constraint (Crisfield)."""
-        a, b = solve_two(x, q, lam, r, model)
+    def size(du, dlam, model=model):
+        return jnp.maximum(_increment_norm(model, du), jnp.abs(dlam))
+
+    def corrector(x, q, lam, r, base, lam0, ds_k, model=model, correct=False):
+        """Newton correction ``(du, dlam)`` of equilibrium + the spherical constraint (Crisfield); with ``correct``
+        (``second_order``) plus Chebyshev's correction of the bordered system (see :meth:`_Newton._second_order`):
+        ``d2 = a2 + dlam2 b`` with ``K a2 = -r''(du, dlam) / 2`` along the update and ``dlam2`` from the constraint's
+        second-order term ``|du_T|^2 + psi^2 dlam^2``, used where at most ``_SECOND_ORDER_LIMIT`` of the step."""
+        a, b, values = solve_two(x, q, lam, r, model)
         dx = translations(x) - base
         dl = lam - lam0
         g = jnp.dot(dx, dx) + psi**2 * dl**2 - ds_k**2
-        dlam = -(g + 2.0 * jnp.dot(dx, a)) / (2.0 * jnp.dot(dx, b) + 2.0 * psi**2 * dl)
-        return a + dlam * b, dlam
+        denominator = 2.0 * jnp.dot(dx, b) + 2.0 * psi**2 * dl
+        dlam = -(g + 2.0 * jnp.dot(dx, a)) / denominator
+        du = a + dlam * b
+        if not correct:
+            return du, dlam
+        curvature = _residual_curvature(model, x, q, lam, du, dlam)
+        a2 = linear_solver.solve(state, values, -0.5 * curvature)
+        du_t = du * mask.astype(du.dtype)
+        dlam2 = -(jnp.dot(du_t, du_t) + psi**2 * dlam**2 + 2.0 * jnp.dot(dx, a2)) / denominator
+        d2 = a2 + dlam2 * b
+        # (False where d2 or dlam2 holds a NaN or an inf: the size is then NaN or inf)
+        small = size(d2, dlam2, model) <= _SECOND_ORDER_LIMIT * size(du, dlam, model)
+        return du + jnp.where(small, d2, jnp.zeros_like(d2)), dlam + jnp.where(small, dlam2, jnp.zeros_like(dlam2))
 
     model64 = _precision_check_model(model)
 
@@ -639,13 +657,13 @@ def _arc_length(
         lam, x0, lam0, ds_k = _in_float64((lam, x0, lam0, ds_k))
         r = assembly.residual(model64, x, q, lam)
         du, dlam = corrector(x, q, lam, r, translations(x0), lam0, ds_k, model64)
-        dn = jnp.maximum(_increment_norm(model64, du), jnp.abs(dlam))
+        dn = size(du, dlam, model64)
         return jnp.where(jnp.all(jnp.isfinite(du)) & jnp.isfinite(dlam), dn, jnp.inf)
 
     def attempt(x0, q0, lam0, t_prev, ds_k):
         """Predictor along the tangent (sign from t_prev), then Newton on the residual + spherical constraint."""
         r0 = assembly.residual(model, x0, q0, lam0)
-        _, u_f = solve_two(x0, q0, lam0, r0)
+        _, u_f, _ = solve_two(x0, q0, lam0, r0)
         u_fT = u_f * mask
         sign = jnp.where(jnp.dot(u_fT, t_prev[:-1]) + psi**2 * t_prev[-1] >= 0.0, 1.0, -1.0)
         dlam = sign * ds_k / jnp.sqrt(jnp.dot(u_fT, u_fT) + psi**2)
@@ -659,7 +677,7 @@ def _arc_length(
 
         def body(c):
             x, q, lam, r, it, _, _ = c
-            du, dlam = corrector(x, q, lam, r, base, lam0, ds_k)
+            du, dlam = corrector(x, q, lam, r, base, lam0, ds_k, correct=second_order)
             bad = ~(jnp.all(jnp.isfinite(du)) & jnp.isfinite(dlam))
             du = jnp.where(bad, jnp.zeros_like(du), du)
             dlam = jnp.where(bad, 0.0, dlam)
@@ -667,7 +685,7 @@ def _arc_length(
             lam = lam + dlam
             r = assembly.residual(model, x, q, lam)
             rn = jnp.linalg.norm(r)
-            dn = jnp.maximum(_increment_norm(model, du), jnp.abs(dlam))
+            dn = size(du, dlam)
             done = _converged(rn, dn, force_scale, tol, increment_tol)
             bad = bad | ~jnp.isfinite(rn)
             return x, q, lam, r, it + 1, done, bad
@@ -748,6 +766,7 @@ def arc_length(
     psi: float = 0.0,
     max_load_factor: float | None = None,
     throw: bool = True,
+    second_order: bool = False,
 ) -> ArcLengthPath:
     """Path following by arc-length continuation (Riks/Crisfield): passes limit points and snap-backs.
 
@@ -765,7 +784,10 @@ def arc_length(
     **Arguments:** ``model``; ``ds`` (initial arc-length increment, model length units); ``max_steps``;
     ``tangent``, ``linear_solver``, ``tol``, ``increment_tol``, ``max_iterations`` as in :func:`solve_static`
     (the increment norm includes ``|dlam|``; below float64 each accepted step is confirmed by one float64
-    corrector step, as in :func:`solve_static`); ``max_load_factor`` (stop once ``|lam|`` reaches it); ``throw``.
+    corrector step, as in :func:`solve_static`); ``max_load_factor`` (stop once ``|lam|`` reaches it); ``throw``;
+    ``second_order`` (default False): Chebyshev's second-order correction of every corrector step, as in
+    :func:`solve_static` (on the bordered system: the residual's second derivative along the step, load factor
+    included, and the constraint's), used where it is at most half the step; the path is the same.
 
     **Returns:** an :class:`ArcLengthPath`.
 
@@ -805,6 +827,7 @@ def arc_length(
         float(ds_max_factor),
         float(psi),
         None if max_load_factor is None else float(max_load_factor),
+        bool(second_order),
     )
     if throw:
         path = _raise_if_failed(path)

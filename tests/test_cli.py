@@ -187,4 +187,28 @@ def test_second_order_flag_and_its_misuse(capsys, monkeypatch):
     assert calls == [True, False] and json.loads(capsys.readouterr().out)["second_order"] is False
     assert cli.main(["run", str(EXAMPLES / "pendulum.toml"), "--second-order"]) == 2
     err = capsys.readouterr().err
-    assert "--second-order applies to static analyses" in err and err.count("\n") == 1, err
+    assert "--second-order applies to static and arc-length analyses" in err and err.count("\n") == 1, err
+
+
+def test_second_order_flag_reaches_arc_length(tmp_path, capsys, monkeypatch):
+    """An arc-length scene file: `--second-order` (or the file's `second_order`) reaches arc_length and its JSON
+    summary (one plain step of the 45-degree bend is run)."""
+    import corojax
+
+    calls = []
+    arc_length = corojax.arc_length
+
+    def recording(*args, second_order=False, **kwargs):
+        calls.append(second_order)
+        return arc_length(*args, **kwargs)
+
+    monkeypatch.setattr(corojax, "arc_length", recording)
+    body = (EXAMPLES / "arc_cantilever.toml").read_text().split("[analysis]")[0]
+    path = tmp_path / "arc.toml"
+    path.write_text(body + "[analysis]\ntype = 'arc_length'\nds = 1.0\nmax_steps = 1\ntangent = 'crf'\n")
+    assert cli.main(["run", str(path), "--second-order", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert calls == [True] and out["second_order"] is True and out["success"] and out["steps"] == 1
+    path.write_text(path.read_text() + "second_order = true\n")
+    assert cli.main(["run", str(path), "--json"]) == 0
+    assert calls == [True, True] and json.loads(capsys.readouterr().out)["second_order"] is True

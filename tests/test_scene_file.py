@@ -155,7 +155,7 @@ def _read_and_build(text):
         ("[analysis]\ntype = 'dynamic'\ndt = 0.1\n", "missing key(s) t_end"),
         ("[analysis]\nsteps = 4\nstep = 3\n", "unknown key(s) step"),
         ("[analysis]\nsecond_order = 'yes'\n", "second_order must be true or false, got 'yes'"),
-        ("[analysis]\ntype = 'arc_length'\nds = 0.1\nsecond_order = true\n", "unknown key(s) second_order"),
+        ("[analysis]\ntype = 'arc_length'\nds = 0.1\nsteps = 3\n", "unknown key(s) steps"),
         ("nodes = 3\n", "nodes must be an array of tables"),
         ("x = [1, 2\n", "malformed TOML"),
     ],
@@ -168,6 +168,8 @@ def test_bad_files_raise_value_errors_naming_the_problem(body, message):
 def test_static_analysis_settings_are_read_as_given():
     _, analysis = scene_file.read("\n[analysis]\nsteps = 2\nmax_cutbacks = 0\nsecond_order = true\n")
     assert analysis == {"type": "static", "steps": 2, "max_cutbacks": 0, "second_order": True}
+    _, analysis = scene_file.read("\n[analysis]\ntype = 'arc_length'\nds = 0.1\nsecond_order = true\n")
+    assert analysis == {"type": "arc_length", "ds": 0.1, "second_order": True}
 
 
 def test_missing_file_and_traced_values():

@@ -228,6 +228,31 @@ def test_toggle_frame_arc_length_passes_limit_point():
     np.testing.assert_allclose(np.asarray(res.x), np.asarray(path.x[k]), atol=1e-8)
 
 
+def test_toggle_frame_arc_length_with_the_second_order_correction():
+    """arc_length(second_order=True): the same equilibrium path in fewer corrector iterations (measured 33 against 40
+    in 14 steps, which then reach further along the path: ds grows with fewer iterations)."""
+    from corojax import assembly
+
+    model = scenes.toggle_frame(10).build()
+    plain = cj.arc_length(model, ds=0.05, max_steps=14)
+    path = cj.arc_length(model, ds=0.05, max_steps=14, second_order=True)
+    iterations, plain_iterations = int(np.sum(path.iterations)), int(np.sum(plain.iterations))
+    print(f"\ntoggle frame, 14 arc-length steps: corrector iterations {iterations} (plain {plain_iterations}), "
+          f"last load factor {float(path.load_factor[-1]):.3f} (plain {float(plain.load_factor[-1]):.3f})")
+    assert bool(np.all(np.asarray(path.converged))) and iterations < plain_iterations
+    lam = np.asarray(path.load_factor)
+    k_max = int(np.nonzero(np.diff(lam) < 0)[0][0])  # it passes the limit point too
+    assert k_max > 0 and lam[-1] > lam[k_max]
+    f_ref = float(jnp.linalg.norm(assembly.external_force(model, model.q0, 1.0)))
+    norms = jax.jit(jax.vmap(lambda x, q, s: jnp.linalg.norm(assembly.residual(model, x, q, s))))(
+        path.x, path.q, path.load_factor
+    )
+    assert np.all(np.asarray(norms) <= 1e-7 * f_ref), np.asarray(norms)
+    k = k_max - 1  # on the ascending branch: the load-controlled equilibrium
+    res = cj.solve_static(scenes.toggle_frame(10, load=100.0 * float(lam[k])).build(), steps=4)
+    np.testing.assert_allclose(np.asarray(res.x), np.asarray(path.x[k]), atol=1e-8)
+
+
 def test_sparse_and_dense_solvers_give_the_same_equilibrium():
     model = scenes.bend_45(8, load=600.0).build()
     dense = cj.solve_static(model, steps=3, linear_solver=cj.Dense())
