@@ -13,8 +13,7 @@ Inputs and outputs use corojax's layout (``x (n, 2, 3)``, ``q (n, 2, 4)``, force
 Formulas (as ``corojax/elements/beam.py``):
 
 - carried rest frames ``c_i = q_i (x) q_offset_i``; floating frame ``e1 = chord / L``, ``ybar = R(c_A) e_y +
-  R(c_B) e_y``, the transported ``yt`` blended in (``h = ybar + max(0, 1 - ybar . yt)^2 yt``, see
-  ``beam._torsion_hint``), ``e3 = unit(e1 x h)``, ``e2 = e3 x e1``, ``R_F = [e1 e2 e3]``;
+  R(c_B) e_y``, ``e3 = unit(e1 x ybar)``, ``e2 = e3 x e1``, ``R_F = [e1 e2 e3]``;
 - local rotations ``theta_i = log(R_F^T R(c_i))`` (rotation vectors; here from the matrix's quaternion on the trace
   branch, ``2 atan2(|v|, w) v / |v|``); local displacements ``u_A = (-(L - L0) / 2, 0, 0)``, ``u_B = -u_A``;
 - ``f_l = K_local d`` with the classical 12x12 Euler-Bernoulli stiffness at the rest length ``L0`` (written out
@@ -165,14 +164,7 @@ class _Kin:
         cb = _qmul(qb.T, ob.T).T
         Rca, Rcb = _quat_matrix(*ca), _quat_matrix(*cb)
         ybar = Rca[:, 1] + Rcb[:, 1]
-        # the y axes transported onto the chord, blended in where ybar . yt < 1 (beam._torsion_hint)
-        yt = 0.0
-        for Rc in (Rca, Rcb):
-            b = 1.0 + np.sum(Rc[:, 0] * e1, axis=0)
-            c = np.sum(e1 * Rc[:, 1], axis=0) / np.where(b > 0.0, b, 1.0)
-            yt = yt + Rc[:, 1] - (Rc[:, 0] + e1) * c
-        t = np.maximum(1.0 - np.sum(ybar * yt, axis=0), 0.0)
-        e3 = _cross(e1, ybar + t * t * yt)
+        e3 = _cross(e1, ybar)
         e3 = e3 / np.sqrt(e3[0] * e3[0] + e3[1] * e3[1] + e3[2] * e3[2])
         e2 = _cross(e3, e1)
         self.frame = np.stack([e1, e2, e3], axis=1)  # (3, 3, n), columns e1 e2 e3

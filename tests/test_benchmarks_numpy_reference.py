@@ -20,8 +20,8 @@ def _load():
 def test_numpy_reference_force_matches_corojax():
     bn = _load()
     # 25 elements with the benchmark's local rotations (0.03 rad), 25 with large ones (0.5 rad: the closed-form
-    # branches of the log map and of zeta), 25 with 1.5 rad (some past the blend of beam._torsion_hint)
-    parts = [bn.random_elements(25, seed=7, local_rotation=r) for r in (0.03, 0.5, 1.5)]
+    # branches of the log map and of zeta)
+    parts = [bn.random_elements(25, seed=7, local_rotation=r) for r in (0.03, 0.5)]
     x, q, q_offset, L0 = (np.concatenate(a) for a in zip(*parts))
     n = x.shape[0]
     sec = cj.BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.05, height=0.1)

@@ -166,20 +166,25 @@ kinematics = "linear"
     assert "kinematics" in err and err.count("\n") == 1, err
 
 
-def test_second_order_flag_and_its_misuse(capsys, monkeypatch):
-    """`--second-order` reaches solve_static and the JSON summary (the solve itself runs without it here: its
-    mechanics are tests/test_statics.py's, and its program compiles for 10-20 s); on a dynamic scene file it is a
-    one-line error."""
+def _record_second_order(monkeypatch, name: str) -> list:
+    """Replace ``corojax.<name>`` by a call that records its ``second_order`` and runs without it (the corrected
+    solve's mechanics are tests/test_statics.py's, and its program compiles for 10-20 s); the list of flags seen."""
     import corojax
 
     calls = []
-    solve_static = corojax.solve_static
+    solve = getattr(corojax, name)
 
     def recording(*args, second_order=False, **kwargs):
         calls.append(second_order)
-        return solve_static(*args, **kwargs)
+        return solve(*args, **kwargs)
 
-    monkeypatch.setattr(corojax, "solve_static", recording)
+    monkeypatch.setattr(corojax, name, recording)
+    return calls
+
+
+def test_second_order_flag_and_its_misuse(capsys, monkeypatch):
+    """`--second-order` reaches solve_static and the JSON summary; on a dynamic scene file it is a one-line error."""
+    calls = _record_second_order(monkeypatch, "solve_static")
     assert cli.main(["run", "cantilever-tip-load", "--steps", "1", "--second-order", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert calls == [True] and out["second_order"] is True and out["success"]
@@ -193,16 +198,7 @@ def test_second_order_flag_and_its_misuse(capsys, monkeypatch):
 def test_second_order_flag_reaches_arc_length(tmp_path, capsys, monkeypatch):
     """An arc-length scene file: `--second-order` (or the file's `second_order`) reaches arc_length and its JSON
     summary (one plain step of the 45-degree bend is run)."""
-    import corojax
-
-    calls = []
-    arc_length = corojax.arc_length
-
-    def recording(*args, second_order=False, **kwargs):
-        calls.append(second_order)
-        return arc_length(*args, **kwargs)
-
-    monkeypatch.setattr(corojax, "arc_length", recording)
+    calls = _record_second_order(monkeypatch, "arc_length")
     body = (EXAMPLES / "arc_cantilever.toml").read_text().split("[analysis]")[0]
     path = tmp_path / "arc.toml"
     path.write_text(body + "[analysis]\ntype = 'arc_length'\nds = 1.0\nmax_steps = 1\ntangent = 'crf'\n")
