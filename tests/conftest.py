@@ -69,6 +69,8 @@ _LONG_FIRST = (
 #   2026-12-14 (tenth session, CI time): test_notebooks.py::test_notebook_runs[parameter_identification] and
 #   [speed_vs_accuracy], test_gradients.py::test_support_position_and_arc_length_row_gradients,
 #   test_linalg_banded.py::test_zero_pivots_and_singular_matrices_give_nan
+#   2026-12-15 (thirteenth session, CI time: a clean run took 28 min): test_notebooks.py::
+#   test_notebook_runs[design_optimization] and [dynamics]
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

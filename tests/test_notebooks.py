@@ -7,8 +7,10 @@ import pathlib
 import pytest
 
 NOTEBOOKS = sorted((pathlib.Path(__file__).parents[1] / "notebooks").glob("*.ipynb"))
-# the two longest (100 s and 72 s on the loaded 2-core machine, 2026-12-14) run with `pytest -m slow` (CI time)
-_SLOW = {"parameter_identification", "speed_vs_accuracy"}
+# the longest run with `pytest -m slow` (CI time): parameter_identification and speed_vs_accuracy (100 s and 72 s on
+# the loaded 2-core machine, 2026-12-14), design_optimization and dynamics (69 s and 53 s in a clean CI run,
+# 2026-12-15, whose 28 min were too close to CI's 30); quickstart and batch_simulation stay
+_SLOW = {"parameter_identification", "speed_vs_accuracy", "design_optimization", "dynamics"}
 
 
 @pytest.mark.parametrize(
