@@ -69,8 +69,9 @@ _LONG_FIRST = (
 #   2026-12-14 (tenth session, CI time): test_notebooks.py::test_notebook_runs[parameter_identification] and
 #   [speed_vs_accuracy], test_gradients.py::test_support_position_and_arc_length_row_gradients,
 #   test_linalg_banded.py::test_zero_pivots_and_singular_matrices_give_nan
-#   2026-12-15 (thirteenth session, CI time: a clean run took 28 min): test_notebooks.py::
-#   test_notebook_runs[design_optimization] and [dynamics]
+#   2026-12-15 (thirteenth session, CI time: clean runs took 28-29 min): test_notebooks.py::
+#   test_notebook_runs[design_optimization] and [dynamics], test_batch.py::test_batch_simulate_varies_stiffness (the
+#   batch_simulation notebook still runs a batched simulate), test_float32.py::test_float32_hht_short_run_matches_float64
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

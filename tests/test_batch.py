@@ -78,6 +78,7 @@ def test_batch_compiles_once_for_new_values(monkeypatch):
     assert len(traces) == 1
 
 
+@pytest.mark.slow  # CI time (2026-12-15: 67-73 s in a clean CI run of 28 min); see tests/conftest.py
 def test_batch_simulate_varies_stiffness():
     def build(E):
         return cj.scenes.flexible_pendulum(n=2, E=E).build()

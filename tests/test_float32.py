@@ -30,6 +30,7 @@ def test_float32_statics_matches_float64(name, make, steps, bound):
     assert err < bound
 
 
+@pytest.mark.slow  # CI time (2026-12-15: 67-73 s in a clean CI run of 28 min); see tests/conftest.py
 def test_float32_hht_short_run_matches_float64():
     make = lambda: scenes.cantilever_free_vibration(4)  # noqa: E731
     kw = dict(t_end=2e-3, dt=2.5e-4, integrator=cj.HHT(alpha=-0.1), mass=cj.LumpedMass())
