@@ -323,8 +323,8 @@ def _solve_static(
     max_iterations: int,
     max_cutbacks: int,
     line_search_steps: int,
-    progress_meter: AbstractProgressMeter = NoProgressMeter(),
-    second_order: bool = False,
+    progress_meter: AbstractProgressMeter,
+    second_order: bool,
 ) -> StaticResult:
     dtype = model.x0.dtype
     # Newton runs without derivatives; the result is made differentiable at the end (implicit function theorem)
@@ -602,7 +602,7 @@ def _arc_length(
     ds_max_factor: float,
     psi: float,
     max_load_factor: float | None,
-    second_order: bool = False,
+    second_order: bool,
 ) -> ArcLengthPath:
     dtype = model.x0.dtype
     model_in = model

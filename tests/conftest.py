@@ -72,6 +72,15 @@ _LONG_FIRST = (
 #   2026-12-15 (thirteenth session, CI time: clean runs took 28-29 min): test_notebooks.py::
 #   test_notebook_runs[design_optimization] and [dynamics], test_batch.py::test_batch_simulate_varies_stiffness (the
 #   batch_simulation notebook still runs a batched simulate), test_float32.py::test_float32_hht_short_run_matches_float64
+#   2026-12-22 (fourteenth session, CI time: the clean CI run of stop 22 took 34 min): test_float32.py::
+#   test_float32_arc_length_rejects_a_state_that_float64_does_not_confirm and ::test_float32_statics_matches_float64[end
+#   moment], test_compilation.py::test_guard_keeps_a_process_near_the_memory_map_limit_alive, test_gradients.py::
+#   test_vmap_of_grad_equals_grad_of_each_item, test_solid_dynamics.py::
+#   test_damped_solid_cantilever_energy_balance_hht_and_diffrax, test_statics.py::
+#   test_toggle_frame_arc_length_with_the_second_order_correction, ::test_second_order_correction_term_and_its_safeguard,
+#   ::test_cut_back_counts_and_no_growth_directly_after_a_failure[end_moment_one_turn], test_linalg_banded.py::
+#   test_zero_pivots_and_singular_matrices_give_nan (listed above since the tenth session, but it had no mark).
+#   Back in CI: test_dynamics_midpoint.py::test_midpoint_order_two (12 s since the Midpoint element tangent is jacrev)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

@@ -126,6 +126,7 @@ def _near_the_limit(guard: str):
                           timeout=600, env={**env, "OPENBLAS_NUM_THREADS": "1"})
 
 
+@pytest.mark.slow  # CI time (2026-12-22): a clean CI run took 34 min; the guard's clearing test stays
 @_linux
 def test_guard_keeps_a_process_near_the_memory_map_limit_alive():
     out = _near_the_limit("on")

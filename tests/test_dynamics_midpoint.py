@@ -50,7 +50,6 @@ def test_midpoint_conserves_momenta_of_a_free_beam(tumbling):
     assert 3.0 < ratio < 5.0
 
 
-@pytest.mark.slow  # 3,100 Midpoint steps, ~3 min; the momentum test runs in CI
 def test_midpoint_order_two(tumbling):
     """Trajectory error of the free beam at t = 0.2 s (all nodes) against 8x smaller steps: log-log slope ~2
     (the reference's own error is 1/64 of the finest run's)."""

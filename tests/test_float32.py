@@ -14,7 +14,8 @@ from corojax import scenes
 @pytest.mark.parametrize(
     "name, make, steps, bound",
     [
-        ("end moment, 1 turn", lambda: scenes.cantilever_end_moment(10, turns=1.0), 8, 1e-5),
+        pytest.param("end moment, 1 turn", lambda: scenes.cantilever_end_moment(10, turns=1.0), 8, 1e-5,
+                     marks=pytest.mark.slow),  # CI time (2026-12-22)
         ("45-degree bend", lambda: scenes.bend_45(8), 4, 1e-5),
     ],
 )
@@ -67,6 +68,7 @@ def test_float32_ill_conditioned_chain_is_flagged_and_tiny_loads_still_converge(
     assert np.all(np.isfinite(np.asarray(res_tiny.x)))
 
 
+@pytest.mark.slow  # CI time (2026-12-22): a clean CI run took 34 min; the statics float64 check stays
 def test_float32_arc_length_rejects_a_state_that_float64_does_not_confirm(monkeypatch):
     """The same float64 check guards each arc-length step. The 400-element chain does not reach it (its float32
     corrector fails to converge, an honest newton_failed), so the check is made to disagree: its float64 copy of

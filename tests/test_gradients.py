@@ -103,6 +103,7 @@ def test_forward_mode_equals_reverse_mode(bend_sweep):
     assert err < 1e-9
 
 
+@pytest.mark.slow  # CI time (2026-12-22): a clean CI run took 34 min; vmap of grad: tests/test_gradients_dynamics.py
 def test_vmap_of_grad_equals_grad_of_each_item(bend_sweep):
     """``vmap(value_and_grad)`` over three parameter sets equals the unbatched results item by item (the primal is
     Newton's result, untouched by the differentiation: equal across the two programs to rounding)."""

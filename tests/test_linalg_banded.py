@@ -207,6 +207,7 @@ def test_jit_traces_once_and_works_in_a_checkpointed_scan():
                jax.grad(lambda v: loss(la.Dense(), pattern, v))(values)) < 1e-10
 
 
+@pytest.mark.slow  # CI time (2026-12-22): a clean CI run took 34 min; Dense's singular test stays
 def test_zero_pivots_and_singular_matrices_give_nan():
     pattern, values, _ = assemble(60)
     S = la.Banded()

@@ -110,6 +110,7 @@ def test_solid_stiffness_damping_is_objective_and_dissipative(element):
     assert expected > 0 and abs(power - expected) < 1e-7 * expected
 
 
+@pytest.mark.slow  # CI time (2026-12-22): a clean CI run took 34 min; damped energy balance: the beam HHT test
 def test_damped_solid_cantilever_energy_balance_hht_and_diffrax():
     """Hexa8 cantilever given a bending velocity, Rayleigh damping (c_M and c_K): HHT alpha = 0 and Tsit5 agree,
     and kinetic + strain + dissipated work stays at its initial value for both."""

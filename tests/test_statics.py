@@ -197,53 +197,26 @@ def test_euler_column_arc_length_reaches_critical_load():
     np.testing.assert_allclose(1.0 / slope, 1.0, rtol=1e-2)
 
 
-def test_toggle_frame_arc_length_passes_limit_point():
+@pytest.fixture(scope="module")
+def toggle_path():
+    """The toggle frame (10 elements) and its plain arc-length path, 14 steps of ds = 0.05."""
     model = scenes.toggle_frame(10).build()
-    path = cj.arc_length(model, ds=0.05, max_steps=14)
+    return model, cj.arc_length(model, ds=0.05, max_steps=14)
+
+
+def _check_toggle_path(model, path) -> int:
+    """Assert that an arc-length path of the toggle frame passes its limit point, that every path point is an
+    equilibrium and that its ascending branch equals load control; returns the index of the limit point."""
+    from corojax import assembly
+
     lam = np.asarray(path.load_factor)
-    apex = 5  # node ids run along the left half: 0 (support) .. 5 (apex)
-    z = np.asarray(path.x[:, apex, 2])
+    assert bool(np.all(np.asarray(path.converged)))
     falls = np.nonzero(np.diff(lam) < 0)[0]
     assert falls.size, lam
     k_max = int(falls[0])  # the limit point: the first local maximum of the load factor
-    print(f"\ntoggle frame: limit load {100.0 * lam[k_max]:.2f} at apex deflection {float(model.x0[apex, 2]) - z[k_max]:.3f}")
-    # the load rises to a limit point, falls (snap-through), then rises again; the apex keeps moving down
-    assert k_max > 0
-    assert lam[-1] > lam[k_max]
-    assert np.all(np.diff(z) < 0)
-    assert z[-1] < 0.0 < float(model.x0[apex, 2])
-    # every path point is an equilibrium: the residual at (x_k, q_k, lam_k) is small
-    from corojax import assembly
-
+    assert k_max > 0 and lam[-1] > lam[k_max]  # the load rises, falls (snap-through), then rises again
     f_ref = float(jnp.linalg.norm(assembly.external_force(model, model.q0, 1.0)))
     # one compiled, vmapped residual for all path points (op-by-op dispatch of the kernels takes minutes)
-    norms = jax.jit(jax.vmap(lambda x, q, s: jnp.linalg.norm(assembly.residual(model, x, q, s))))(
-        path.x, path.q, path.load_factor
-    )
-    assert np.all(np.asarray(norms) <= 1e-7 * f_ref), np.asarray(norms)
-    # the ascending branch agrees with load control at the same load factor
-    k = k_max - 1
-    sc = scenes.toggle_frame(10, load=100.0 * float(lam[k]))
-    res = cj.solve_static(sc.build(), steps=4)
-    np.testing.assert_allclose(np.asarray(res.x), np.asarray(path.x[k]), atol=1e-8)
-
-
-def test_toggle_frame_arc_length_with_the_second_order_correction():
-    """arc_length(second_order=True): the same equilibrium path in fewer corrector iterations (measured 33 against 40
-    in 14 steps, which then reach further along the path: ds grows with fewer iterations)."""
-    from corojax import assembly
-
-    model = scenes.toggle_frame(10).build()
-    plain = cj.arc_length(model, ds=0.05, max_steps=14)
-    path = cj.arc_length(model, ds=0.05, max_steps=14, second_order=True)
-    iterations, plain_iterations = int(np.sum(path.iterations)), int(np.sum(plain.iterations))
-    print(f"\ntoggle frame, 14 arc-length steps: corrector iterations {iterations} (plain {plain_iterations}), "
-          f"last load factor {float(path.load_factor[-1]):.3f} (plain {float(plain.load_factor[-1]):.3f})")
-    assert bool(np.all(np.asarray(path.converged))) and iterations < plain_iterations
-    lam = np.asarray(path.load_factor)
-    k_max = int(np.nonzero(np.diff(lam) < 0)[0][0])  # it passes the limit point too
-    assert k_max > 0 and lam[-1] > lam[k_max]
-    f_ref = float(jnp.linalg.norm(assembly.external_force(model, model.q0, 1.0)))
     norms = jax.jit(jax.vmap(lambda x, q, s: jnp.linalg.norm(assembly.residual(model, x, q, s))))(
         path.x, path.q, path.load_factor
     )
@@ -251,6 +224,32 @@ def test_toggle_frame_arc_length_with_the_second_order_correction():
     k = k_max - 1  # on the ascending branch: the load-controlled equilibrium
     res = cj.solve_static(scenes.toggle_frame(10, load=100.0 * float(lam[k])).build(), steps=4)
     np.testing.assert_allclose(np.asarray(res.x), np.asarray(path.x[k]), atol=1e-8)
+    return k_max
+
+
+def test_toggle_frame_arc_length_passes_limit_point(toggle_path):
+    model, path = toggle_path
+    k_max = _check_toggle_path(model, path)
+    apex = 5  # node ids run along the left half: 0 (support) .. 5 (apex)
+    z = np.asarray(path.x[:, apex, 2])
+    print(f"\ntoggle frame: limit load {100.0 * float(path.load_factor[k_max]):.2f} at apex deflection "
+          f"{float(model.x0[apex, 2]) - z[k_max]:.3f}")
+    # the apex keeps moving down through the snap-through
+    assert np.all(np.diff(z) < 0)
+    assert z[-1] < 0.0 < float(model.x0[apex, 2])
+
+
+@pytest.mark.slow  # CI time (2026-12-22): a clean CI run took 34 min; the solve_static correction stays
+def test_toggle_frame_arc_length_with_the_second_order_correction(toggle_path):
+    """arc_length(second_order=True): the same equilibrium path in fewer corrector iterations (measured 33 against 40
+    in 14 steps, which then reach further along the path: ds grows with fewer iterations)."""
+    model, plain = toggle_path
+    path = cj.arc_length(model, ds=0.05, max_steps=14, second_order=True)
+    iterations, plain_iterations = int(np.sum(path.iterations)), int(np.sum(plain.iterations))
+    print(f"\ntoggle frame, 14 arc-length steps: corrector iterations {iterations} (plain {plain_iterations}), "
+          f"last load factor {float(path.load_factor[-1]):.3f} (plain {float(plain.load_factor[-1]):.3f})")
+    assert iterations < plain_iterations
+    _check_toggle_path(model, path)  # it passes the limit point too, on the equilibrium path
 
 
 def test_sparse_and_dense_solvers_give_the_same_equilibrium():
@@ -281,7 +280,7 @@ def test_line_search_option_reaches_the_same_equilibrium():
         # one full turn of end moment on 10 elements: 1 and 1/2 fail, 1/4 converges; the next try stays at 1/4
         # (directly after a failure), the one after grows to 1/2, which fails again, and two more quarters land on
         # the level: 4 increments, 3 failed attempts (growing after every success retried the half twice: 4 failures)
-        (lambda: scenes.cantilever_end_moment(10, turns=1.0), 3, 4),
+        pytest.param(lambda: scenes.cantilever_end_moment(10, turns=1.0), 3, 4, marks=pytest.mark.slow),  # CI time
     ],
     ids=["bend_45", "end_moment_one_turn"],
 )
@@ -297,6 +296,7 @@ def test_cut_back_counts_and_no_growth_directly_after_a_failure(make, cutbacks, 
     np.testing.assert_array_equal(equal.substeps, [1] * substeps)
 
 
+@pytest.mark.slow  # CI time (2026-12-22): a clean CI run took 34 min; the end-to-end second-order test stays
 def test_second_order_correction_term_and_its_safeguard():
     """The second derivative of the residual along an update (central differences of its forward-mode derivative)
     against central second differences of the residual itself, at a bent state of the 45-degree bend along a random
