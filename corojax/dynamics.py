@@ -1070,8 +1070,9 @@ class Midpoint(AbstractIntegrator):
 
     Second order, symmetric, no numerical damping; the energy is not conserved exactly: its error is O(h^2)
     (range 2.0e-4 E0 at dt = 5 ms and 4.7e-5 E0 at 2.5 ms over 1 s of a tumbling beam; long runs not studied). An
-    energy-momentum method would need a discrete gradient of the strain energy. The Newton tangent is exact (``jax.jacrev`` per element, ``jax.jacfwd`` per node). Supports loads scaled in
-    time (evaluated at ``t_m``) and fixed dofs; not Rayleigh damping or prescribed motion (use :class:`HHT`).
+    energy-momentum method would need a discrete gradient of the strain energy. The Newton tangent is exact
+    (``jax.jacrev`` per element, ``jax.jacfwd`` per node). Supports loads scaled in time (evaluated at ``t_m``) and
+    fixed dofs; not Rayleigh damping or prescribed motion (use :class:`HHT`).
 
     **Arguments:**
     - ``tol``, ``increment_tol``: Newton converges when ``|r| <= tol * scale`` (``scale`` the largest momentum or
@@ -1240,8 +1241,8 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
 
             def elem_jac(x0, q0, x1, q1, r, sc, rest):
                 # jacrev, not jacfwd: with jacfwd XLA:CPU fused the scalar-form beam frame into the fusions of the
-                # (12 directions x 12 rows) outputs and recomputed it per entry, 45 ms per step on a 4-element
-                # beam; jacrev measured 9x faster per step (2026-12-22)
+                # (12 directions x 12 rows) outputs and recomputed it per entry: 40 ms per step on a 4-element
+                # free beam (lumped mass), 4.9 ms with jacrev (2026-12-22)
                 f = lambda du: element_rows(x0, q0, *_apply(x1, q1, du.reshape(2, 6)), r, sc, rest, h)[0].reshape(-1)  # noqa: E731
                 return jax.jacrev(f)(jnp.zeros((12,), dtype))
 
