@@ -43,7 +43,7 @@ def test_disabled_meter_compiles_no_callback(model):
     def jaxpr(meter):
         fn = functools.partial(statics._solve_static, steps=2, tangent=cj.CRFTangent(), linear_solver=cj.Dense(),
                                tol=1e-8, increment_tol=1e-6, max_iterations=5, max_cutbacks=1, line_search_steps=0,
-                               progress_meter=meter)
+                               progress_meter=meter, second_order=False)
         return str(jax.make_jaxpr(fn)(model))
 
     assert "callback" not in jaxpr(cj.NoProgressMeter())
