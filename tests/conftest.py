@@ -52,8 +52,8 @@ _LONG_FIRST = (
 # out of the default run by `-m 'not slow'` in pyproject.toml; `pytest -m slow` runs them:
 #   test_diffrax.py::test_gradient_matches_finite_differences, test_dynamics_hht.py::
 #   test_stiffness_damping_leaves_rigid_spin_alone, ::test_slow_load_ramp_reaches_static_solution,
-#   test_dynamics_midpoint.py::test_midpoint_order_two, test_dynamics_hht.py::
-#   test_prescribed_hub_spin_up_stretches_the_beam, test_diffrax.py::test_rates_match_initial_acceleration[consistent],
+#   test_dynamics_hht.py::test_prescribed_hub_spin_up_stretches_the_beam,
+#   test_diffrax.py::test_rates_match_initial_acceleration[consistent],
 #   test_dynamics.py::test_time_response_matches_modes (2026-12-14: room for the HHT gradient tests)
 #   test_gradients_dynamics.py::test_stiffness_damping_gradient_matches_central_differences (c_K; ~4 min compile)
 #   2026-12-14 (eighth session, CI time): test_gradients_dynamics.py::test_forward_matches_central_differences and
@@ -80,7 +80,8 @@ _LONG_FIRST = (
 #   test_toggle_frame_arc_length_with_the_second_order_correction, ::test_second_order_correction_term_and_its_safeguard,
 #   ::test_cut_back_counts_and_no_growth_directly_after_a_failure[end_moment_one_turn], test_linalg_banded.py::
 #   test_zero_pivots_and_singular_matrices_give_nan (listed above since the tenth session, but it had no mark).
-#   Back in CI: test_dynamics_midpoint.py::test_midpoint_order_two (12 s since the Midpoint element tangent is jacrev)
+#   Back in CI: test_dynamics_midpoint.py::test_midpoint_order_two (slow since the first list above; 12 s since the
+#   Midpoint element tangent is jacrev)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth
