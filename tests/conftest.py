@@ -77,7 +77,8 @@ _LONG_FIRST = (
 #   moment], test_compilation.py::test_guard_keeps_a_process_near_the_memory_map_limit_alive, test_gradients.py::
 #   test_vmap_of_grad_equals_grad_of_each_item, test_solid_dynamics.py::
 #   test_damped_solid_cantilever_energy_balance_hht_and_diffrax, test_statics.py::
-#   test_toggle_frame_arc_length_with_the_second_order_correction, ::test_second_order_correction_term_and_its_safeguard,
+#   test_toggle_frame_arc_length_with_the_second_order_correction,
+#   ::test_second_order_correction_term_and_its_safeguard,
 #   ::test_cut_back_counts_and_no_growth_directly_after_a_failure[end_moment_one_turn], test_linalg_banded.py::
 #   test_zero_pivots_and_singular_matrices_give_nan (listed above since the tenth session, but it had no mark).
 #   Back in CI: test_dynamics_midpoint.py::test_midpoint_order_two (slow since the first list above; 12 s since the
