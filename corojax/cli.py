@@ -8,6 +8,12 @@
 
 Exit codes: 0 success, 1 the solver failed (result reported), 2 bad input (one line on stderr, no traceback):
 unknown scene, missing or unreadable file, malformed TOML, invalid scene.
+
+``run`` and ``simulate`` keep their compiled programs in JAX's persistent compilation cache
+(:func:`corojax.enable_compilation_cache`), so a second run of the same scene and sizes skips XLA's compile:
+``$JAX_COMPILATION_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/corojax/jax`` or ``~/.cache/corojax/jax`` (about
+1 MB per program; delete the folder to clear it). ``--no-cache`` turns it off. Programs with a progress meter
+(``--progress``, or stderr a terminal) call back into Python and are not stored by JAX.
 """
 
 from __future__ import annotations
@@ -301,6 +307,22 @@ def _info(args) -> int:
     return 0
 
 
+def _configure_cache(args) -> None:
+    """``run`` / ``simulate``: turn on JAX's persistent compilation cache (:func:`corojax.enable_compilation_cache`)
+    unless JAX already has a cache directory (``$JAX_COMPILATION_CACHE_DIR`` or the caller's configuration, used as
+    it is); ``--no-cache`` turns any cache off. ``list`` and ``info`` compile nothing."""
+    if args.command not in ("run", "simulate"):
+        return
+    import jax
+
+    if args.no_cache:
+        jax.config.update("jax_enable_compilation_cache", False)
+    elif not jax.config.jax_compilation_cache_dir:
+        import corojax as cj
+
+        cj.enable_compilation_cache()
+
+
 def main(argv=None) -> int:
     from corojax.model import KINEMATICS
     from corojax.scenes import CANONICAL, DYNAMIC
@@ -337,12 +359,17 @@ def main(argv=None) -> int:
     sim.add_argument("--vtk", metavar="FILE", default=None, help="write the saved states as a ParaView .pvd series")
     sim.add_argument("--progress", action="store_true", help="show the time done on stderr (default: when stderr"
                      " is a terminal)")
+    for p in (run, sim):
+        p.add_argument("--no-cache", action="store_true",
+                       help="do not keep the compiled programs on disk (default: JAX's persistent compilation "
+                       "cache in $JAX_COMPILATION_CACHE_DIR or ~/.cache/corojax/jax, reused by the next run)")
     sub.add_parser("list", help="list the canonical scenes")
     info = sub.add_parser("info", help="counts of nodes, elements and dofs of a scene file")
     info.add_argument("file")
     info.add_argument("--json", action="store_true", help="print JSON")
     args = parser.parse_args(argv)
     try:
+        _configure_cache(args)
         if args.command == "list":
             for name, fn in sorted(CANONICAL.items()):
                 print(f"{name:28s} {(fn.__doc__ or '').strip().splitlines()[0]}")

@@ -75,18 +75,37 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
 def test_run_scene_file_end_to_end_in_a_subprocess(tmp_path):
-    """`corojax run FILE --json --plot` as a user runs it: the arc file is the 45-degree bend (8 elements)."""
+    """`corojax run FILE --json --plot` as a user runs it: the arc file is the 45-degree bend (8 elements). With no
+    cache configured, the compiled programs land in the default persistent cache (``$XDG_CACHE_HOME/corojax/jax``)."""
     png = tmp_path / "arc.png"
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "JAX_PERSISTENT_CACHE"))}
     proc = subprocess.run(
         [sys.executable, "-m", "corojax.cli", "run", str(EXAMPLES / "arc_cantilever.toml"), "--json", "--plot", str(png)],
-        capture_output=True, text=True, timeout=600, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
+        capture_output=True, text=True, timeout=600,
+        env={**env, "OPENBLAS_NUM_THREADS": "1", "XDG_CACHE_HOME": str(tmp_path / "cache")},
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
+    assert any((tmp_path / "cache" / "corojax" / "jax").iterdir()), "no compiled program was stored"
     out = json.loads(proc.stdout)
     assert out["success"] and out["scene"] == "45-degree bend" and out["elements"] == 8 and out["tip_node"] == 8
     published = np.array([15.79, 47.23, 53.37])  # Simo & Vu-Quoc (1986) at P = 600, this package's axes
     assert np.linalg.norm(np.array(out["tip_position"]) - published) / np.linalg.norm(published) < 0.01
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_no_cache_turns_the_persistent_cache_off():
+    import argparse
+
+    import jax
+
+    before = jax.config.jax_enable_compilation_cache
+    try:
+        cli._configure_cache(argparse.Namespace(command="run", no_cache=True))
+        assert jax.config.jax_enable_compilation_cache is False
+    finally:
+        jax.config.update("jax_enable_compilation_cache", before)
+    cli._configure_cache(argparse.Namespace(command="info"))  # compiles nothing: no cache option, nothing changed
+    assert jax.config.jax_enable_compilation_cache is before
 
 
 def test_run_and_info_space_frame(capsys):
