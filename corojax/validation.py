@@ -163,12 +163,18 @@ def _components(n_nodes: int, conn_groups) -> np.ndarray:
         labels = new
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` over the last axis (broadcast): ``np.cross`` costs ~20 us a call on these small arrays."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 def _rotate_to_node(q: np.ndarray, a: np.ndarray) -> np.ndarray:
     """``R(q_i)^T a`` for unit quaternions ``q`` (n, 4) (scalar first) and a world vector ``a`` (3,): (n, 3)."""
     w, v = q[:, :1], q[:, 1:]
     # R^T a = rotation by the conjugate quaternion (w, -v)
-    t = 2.0 * np.cross(-v, a[None, :])
-    return a[None, :] + w * t + np.cross(-v, t)
+    t = 2.0 * _cross(-v, a[None, :])
+    return a[None, :] + w * t + _cross(-v, t)
 
 
 def _axis_name(a: np.ndarray) -> str:
@@ -233,7 +239,7 @@ def unconstrained_motions(
             # translation mode t = e_k
             mode_t = np.concatenate([np.broadcast_to(e, (nodes.size, 3)), np.zeros((nodes.size, 3))], axis=1)
             # rotation mode about e_k through the centre, one radian per ``scale``: dx = e x (x - c) / scale
-            mode_r = np.concatenate([np.cross(e[None, :], xc - center) / scale, _rotate_to_node(q[nodes], e) / scale], axis=1)
+            mode_r = np.concatenate([_cross(e[None, :], xc - center) / scale, _rotate_to_node(q[nodes], e) / scale], axis=1)
             rows.append((mode_t, mode_r))
         modes = np.stack([m for m, _ in rows] + [m for _, m in rows], axis=-1)  # (k nodes, 6 dofs, 6 modes)
         mask = fixed[nodes].copy()
