@@ -32,6 +32,11 @@ def _tangent(name):
     return {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}[name]
 
 
+def _frame_hint(model):
+    """The beams' torsion hint (None without beams)."""
+    return None if model.beams is None else model.beams.reference.frame_hint
+
+
 def _n_elements(model) -> int:
     """Beams and solid elements of a model."""
     return (model.beams.count if model.beams is not None else 0) + sum(g.count for g in model.solids)
@@ -53,6 +58,7 @@ def _static_report(label: str, model, result, steps: int, tangent: str, second_o
         "tangent": tangent,
         "second_order": second_order,
         "kinematics": model.kinematics,
+        "frame_hint": _frame_hint(model),
         "success": bool(result.success),
         "message": result.message,
         "load_factor": float(result.load_factor),
@@ -173,7 +179,7 @@ def _integrate(model, t_end: float, dt: float, alpha: float, mass: str, damping=
     meter = cj.NoProgressMeter() if meter is None else meter
     mass_model = cj.ConsistentMass() if mass == "consistent" else cj.LumpedMass()
     settings = {"t_end": t_end, "dt": dt, "integrator": f"HHT(alpha={alpha})", "mass": mass,
-                "kinematics": model.kinematics}
+                "kinematics": model.kinematics, "frame_hint": _frame_hint(model)}
     run = lambda: cj.simulate(  # noqa: E731
         model, t_end, dt, integrator=cj.HHT(alpha=alpha), mass=mass_model, damping=damping, save_every=save_every,
         throw=False, progress_meter=meter,
@@ -192,7 +198,8 @@ def _run(args) -> int:
             return _run_file(args)
         raise ValueError(f"unknown scene {args.scene!r}: give a canonical scene ({', '.join(sorted(scenes.CANONICAL))}) or a .toml file")
     kwargs = {} if args.elements is None else {"n": args.elements}
-    model = scenes.CANONICAL[args.scene](**kwargs).build(kinematics=args.kinematics or "corotational")
+    model = scenes.CANONICAL[args.scene](**kwargs).build(kinematics=args.kinematics or "corotational",
+                                                         frame_hint=args.frame_hint or "average_y")
     steps = 10 if args.steps is None else args.steps
     tangent = args.tangent or "autodiff"
     result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False,
@@ -210,7 +217,8 @@ def _run_file(args) -> int:
     analysis = dict(scene.analysis)
     label = analysis.pop("title", args.scene)
     file_kinematics = analysis.pop("kinematics", "corotational")
-    model = scene.build(kinematics=args.kinematics or file_kinematics)
+    file_hint = analysis.pop("frame_hint", "average_y")
+    model = scene.build(kinematics=args.kinematics or file_kinematics, frame_hint=args.frame_hint or file_hint)
     tip = analysis.pop("report", model.n_nodes - 1)
     kind = analysis.pop("type")
     if args.second_order and kind == "dynamic":
@@ -277,7 +285,7 @@ def _simulate(args) -> int:
     t_end = args.t_end if args.t_end is not None else t_end
     dt = args.dt if args.dt is not None else dt
     kwargs = {} if args.elements is None else {"n": args.elements}
-    model = factory(**kwargs).build(kinematics=args.kinematics)
+    model = factory(**kwargs).build(kinematics=args.kinematics, frame_hint=args.frame_hint or "average_y")
     settings, traj, seconds = _integrate(model, t_end, dt, args.alpha, args.mass, meter=_meter(args))
     return _dynamic_report(args.scene, model, traj, settings, model.n_nodes - 1, seconds, args)
 
@@ -324,6 +332,7 @@ def _configure_cache(args) -> None:
 
 
 def main(argv=None) -> int:
+    from corojax.elements.beam import FRAME_HINTS
     from corojax.model import KINEMATICS
     from corojax.scenes import CANONICAL, DYNAMIC
 
@@ -360,6 +369,9 @@ def main(argv=None) -> int:
     sim.add_argument("--progress", action="store_true", help="show the time done on stderr (default: when stderr"
                      " is a terminal)")
     for p in (run, sim):
+        p.add_argument("--frame-hint", choices=FRAME_HINTS, default=None,
+                       help="the beams' torsion hint (default average_y, Chrono's, or the file's); transported_y: "
+                       "one element may bend past a half turn, slower with the consistent mass")
         p.add_argument("--no-cache", action="store_true",
                        help="do not keep the compiled programs on disk (default: JAX's persistent compilation "
                        "cache in $JAX_COMPILATION_CACHE_DIR or ~/.cache/corojax/jax, reused by the next run)")

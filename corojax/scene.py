@@ -8,6 +8,7 @@ validated when they are concrete; traced values are checked inside compiled code
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import jax
@@ -511,15 +512,26 @@ class Scene:
         return TieGroup(nodes=StaticArray(nodes), offset=offset, stiffness=jnp.concatenate(stiff).astype(dtype))
 
     # ------------------------------------------------------------------ build
-    def build(self, dtype=None, kinematics: str = "corotational") -> Model:
+    def build(self, dtype=None, kinematics: str = "corotational", frame_hint: str = "average_y") -> Model:
         """Validate and freeze the scene into a :class:`~corojax.model.Model` (float64 unless ``dtype``).
 
         ``kinematics``: ``"corotational"`` (default; large rotations) or ``"linear"``: linear (non-corotated)
         elements, exact for small rotations and cheaper per evaluation, not objective (a rigid rotation by ``a``
         creates forces of order ``a^2``); see ``docs/guide/statics.md``.
+
+        ``frame_hint``: the torsion hint of the beams' floating frames. ``"average_y"`` (default): Chrono's sum of
+        the two nodes' carried y axes, which vanishes where an element's end nodes turn pi apart about an axis normal
+        to y (an element bent into a half circle; the solve fails there). ``"transported_y"``: the same frame
+        wherever that sum is healthy, blended with the y axes carried onto the chord before it vanishes, so one
+        element bends past a half turn (measured: 0.99 of a full turn); it costs more per evaluation, most with the
+        consistent mass in dynamics (see ``docs/guide/statics.md``).
         """
         if kinematics not in KINEMATICS:
             raise ValueError(f"kinematics must be one of {', '.join(map(repr, KINEMATICS))}, got {kinematics!r}")
+        if frame_hint not in beam_element.FRAME_HINTS:
+            raise ValueError(
+                f"frame_hint must be one of {', '.join(map(repr, beam_element.FRAME_HINTS))}, got {frame_hint!r}"
+            )
         dtype = jnp.dtype(jnp.float64 if dtype is None else dtype)
         if not jnp.issubdtype(dtype, jnp.floating):
             raise ValueError(f"dtype must be a floating type, got {dtype}")
@@ -533,7 +545,7 @@ class Scene:
         Q = _stack_blocks(self._q_blocks, dtype)
         Xc = _concrete(X)
 
-        beams = self._build_beams(X, Q, Xc, dtype) if self.n_beams else None
+        beams = self._build_beams(X, Q, Xc, dtype, frame_hint) if self.n_beams else None
         solids = self._build_solids(Xc, dtype)
         ties = self._build_ties(X, Q, solids, dtype)
         dofs = self._build_dofs(beams, solids, ties)
@@ -625,7 +637,7 @@ class Scene:
             moment = moment.at[node].add(jnp.asarray(m, dtype))
         return force, moment
 
-    def _build_beams(self, X, Q, Xc, dtype) -> BeamGroup:
+    def _build_beams(self, X, Q, Xc, dtype, frame_hint: str) -> BeamGroup:
         conn = np.concatenate([c for c, _, _ in self._beam_blocks]).astype(np.int64)
         counts = [c.shape[0] for c, _, _ in self._beam_blocks]
         ups = _stack_blocks([np.broadcast_to(u, (k, 3)) if isinstance(u, np.ndarray) else jnp.broadcast_to(u, (k, 3))
@@ -651,7 +663,7 @@ class Scene:
                     blocks.append(jnp.broadcast_to(v, (k,)))
             section_fields[name] = _stack_blocks(blocks, dtype)
         section = BeamSection(**section_fields)
-        reference = _beam_references(X[conn[:, 0]], X[conn[:, 1]], Q[conn[:, 0]], Q[conn[:, 1]], ups)
+        reference = _beam_references(X[conn[:, 0]], X[conn[:, 1]], Q[conn[:, 0]], Q[conn[:, 1]], ups, frame_hint)
         return BeamGroup(nodes=StaticArray(conn), reference=reference, section=section)
 
     def _build_solids(self, Xc, dtype) -> tuple[SolidGroup, ...]:
@@ -758,7 +770,9 @@ class Scene:
 
 # one compiled program per element count (eager, the vmapped reference compiled ~60 small programs: 2.9 s of
 # Scene.build for 100,000 beams); under an outer jit or vmap it is traced inline
-_beam_references = jax.jit(jax.vmap(beam_element.beam_reference))
+@functools.partial(jax.jit, static_argnames="frame_hint")
+def _beam_references(x_a, x_b, q_a0, q_b0, ups, frame_hint: str):
+    return jax.vmap(functools.partial(beam_element.beam_reference, frame_hint=frame_hint))(x_a, x_b, q_a0, q_b0, ups)
 
 
 def _node_block_pattern(g2f: np.ndarray, n_nodes: int, groups: list) -> tuple[np.ndarray, np.ndarray, list]:

@@ -65,6 +65,7 @@ type = "static"                        # static: steps, tangent (autodiff | crf 
                                        #   max_cutbacks, line_search_steps, second_order (true: Chebyshev correction)
 report = "left[-1]"                    # node whose displacement is summarized (default: the last node)
 kinematics = "corotational"            # or "linear" (small rotations), any type: Scene.build(kinematics=...)
+frame_hint = "average_y"               # or "transported_y" (beams past a half turn each), any type: Scene.build(...)
 # type = "arc_length": ds, max_steps, tangent, second_order
 # type = "dynamic": t_end, dt, alpha, mass (consistent | lumped), damping = {mass = a0, stiffness = a1} (Rayleigh),
 #   save_every
@@ -92,6 +93,7 @@ from typing import Any
 import numpy as np
 
 from ._atomic import atomic_write
+from .elements.beam import FRAME_HINTS
 from .model import DOF_NAMES, KINEMATICS
 from .sections import BeamSection
 
@@ -410,10 +412,13 @@ def _analysis(table: Any) -> dict:
     if kind not in ANALYSES:
         raise ValueError(f"[analysis] type must be one of {', '.join(ANALYSES)}, got {kind!r}")
     _check_keys(table, f"[analysis] ({kind})", {"t_end", "dt"} if kind == "dynamic" else ({"ds"} if kind == "arc_length" else set()),
-                ANALYSES[kind] | {"type", "report", "kinematics"})
+                ANALYSES[kind] | {"type", "report", "kinematics", "frame_hint"})
     if table.get("kinematics", "corotational") not in KINEMATICS:
         raise ValueError(f"[analysis] kinematics must be one of {', '.join(map(repr, KINEMATICS))}, "
                          f"got {table['kinematics']!r}")
+    if table.get("frame_hint", "average_y") not in FRAME_HINTS:
+        raise ValueError(f"[analysis] frame_hint must be one of {', '.join(map(repr, FRAME_HINTS))}, "
+                         f"got {table['frame_hint']!r}")
     if not isinstance(table.get("second_order", False), bool):
         raise ValueError(f"[analysis] second_order must be true or false, got {table['second_order']!r}")
     if kind == "dynamic" and "damping" in table:

@@ -107,6 +107,83 @@ def test_rigid_motion_of_strained_element_rotates_force_and_keeps_energy():
             np.testing.assert_allclose(float(energy(xm, qm, ref, SECTION)), float(e), rtol=1e-9)
 
 
+def _chrono_frame(x, q, ref):
+    """Chrono's floating frame (numpy): e1 along the chord, hint y_A + y_B (the carried y axes), Gram-Schmidt."""
+    x, q = np.asarray(x), jnp.asarray(q)
+    e1 = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
+    ybar = sum(np.asarray(rot.quat_to_matrix(rot.quat_mul(q[n], ref.q_offset[n])))[:, 1] for n in range(2))
+    e3 = np.cross(e1, ybar)
+    e3 /= np.linalg.norm(e3)
+    return np.stack([e1, np.cross(e3, e1), e3], axis=1), ybar
+
+
+def _bent(x, q, ref, angle, twist=0.0):
+    """The element with its nodes turned by -+angle about its rest e3 axis (bending that rolls it up in its
+    e1-e2 plane, as an end moment does) and by -+twist / 2 about its axis: positions kept, so the chord stays put."""
+    E0 = np.asarray(beam.rest_frame(x[0], x[1], jnp.asarray(rot.quat_to_matrix(rot.quat_mul(q[0], ref.q_offset[0])))[:, 1]))
+    turn = [rot.quat_mul(rot.quat_exp(jnp.asarray(s * (angle * E0[:, 2] + 0.5 * twist * E0[:, 0]))), q[n])
+            for n, s in ((0, -1.0), (1, 1.0))]
+    return x, jnp.stack(turn)
+
+
+def _transported(ref):
+    return beam.BeamReference(ref.length, ref.q_offset, frame_hint="transported_y")
+
+
+@pytest.mark.parametrize("frame_hint", ["average_y", "transported_y"])
+def test_frame_is_chronos_on_ordinary_states(frame_hint):
+    """Wherever ybar . yt >= 1 (ordinary states, strains up to 0.3 rad) both torsion hints give Chrono's frame (the
+    sum of the carried y axes), and so the same forces."""
+    rng = np.random.default_rng(11)
+    frame = jax.jit(lambda x, q, ref: beam.floating_frame(x, q, ref)[0])
+    force = jax.jit(beam.internal_force)
+    for amplitude in (1e-3, 1e-1, 0.3):
+        for _ in range(4):
+            x, q, ref = random_element(rng)
+            xs, qs = increment(x, q, strain_increment(rng, amplitude, float(ref.length)))
+            expected, _ = _chrono_frame(xs, qs, ref)
+            hinted = ref if frame_hint == "average_y" else _transported(ref)
+            np.testing.assert_allclose(np.asarray(frame(xs, qs, hinted)), expected, atol=1e-14)
+            f0 = np.asarray(force(xs, qs, ref, SECTION))
+            np.testing.assert_allclose(np.asarray(force(xs, qs, hinted, SECTION)), f0, atol=1e-12 * np.max(np.abs(f0)))
+
+
+def test_transported_hint_stays_defined_past_a_half_circle():
+    """Bent about its z axis beyond 90 degrees per node, Chrono's hint turns against the frame (it vanishes at
+    90 degrees and the frame would flip there); the transported hint's frame turns continuously, its local rotations
+    stay the bending ones, and it moves with rigid rotations."""
+    rng = np.random.default_rng(12)
+    frame = jax.jit(lambda x, q, ref: beam.floating_frame(x, q, ref)[0])
+    deformation = jax.jit(beam.local_deformation)
+    x, q, ref = random_element(rng)
+    ref = _transported(ref)
+    angles = np.linspace(0.0, 0.95 * np.pi, 96)
+    frames, chrono_e2_dot = [], []
+    for a in angles:
+        xb, qb = _bent(x, q, ref, a, twist=0.2)
+        frames.append(np.asarray(frame(xb, qb, ref)))
+        chrono_e2_dot.append(float(_chrono_frame(xb, qb, ref)[1] @ frames[-1][:, 1]))
+        d = np.asarray(deformation(xb, qb, ref))
+        np.testing.assert_allclose(d[[5, 11]], [-a, a], atol=1e-9)  # the bending angles about e3, exactly
+        np.testing.assert_allclose(d[9] - d[3], 0.2, atol=1e-9)  # the twist, split across the element
+    assert min(chrono_e2_dot) < -1.0  # Chrono's hint pointed against the frame for the larger angles
+    steps = [np.max(np.abs(b - a)) for a, b in zip(frames[:-1], frames[1:])]
+    assert max(steps) < 3.0 * (angles[1] - angles[0])  # no jump anywhere along the roll-up
+    xb, qb = _bent(x, q, ref, 0.9 * np.pi, twist=0.3)
+    d = np.asarray(deformation(xb, qb, ref))
+    for qr in rigid_rotations(rng, x):
+        xm, qm = rigid_motion(xb, qb, qr, jnp.asarray(rng.normal(size=3)))
+        np.testing.assert_allclose(np.asarray(deformation(xm, qm, ref)), d, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(frame(xm, qm, ref)),
+                                   np.asarray(rot.quat_to_matrix(qr)) @ np.asarray(frame(xb, qb, ref)), atol=1e-12)
+    # past the blend the autodiff tangent (through the blended hint) is still the derivative of the force
+    K = autodiff(xb, qb, ref, SECTION)
+    h = 1e-6
+    cols = [(force(*increment(xb, qb, e), ref, SECTION) - force(*increment(xb, qb, -e), ref, SECTION)) / (2 * h)
+            for e in h * jnp.eye(12)]
+    assert relative(K, jnp.stack(cols, axis=1)) < 1e-7
+
+
 def test_internal_force_is_self_equilibrated():
     """P^T makes the nodal forces a null resultant (force and moment about the origin) in any state."""
     rng = np.random.default_rng(2)

@@ -183,6 +183,16 @@ kinematics = "linear"
     assert cli.main(["run", str(scene)]) == 2
     err = capsys.readouterr().err
     assert "kinematics" in err and err.count("\n") == 1, err
+    # the torsion hint: from the file, the flag overriding it, a bad value a one-line error
+    scene.write_text(scene.read_text().replace('kinematics = "rigid"', 'kinematics = "linear"\nframe_hint = "transported_y"'))
+    assert cli.main(["run", str(scene), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["frame_hint"] == "transported_y"
+    assert cli.main(["run", str(scene), "--json", "--frame-hint", "average_y"]) == 0
+    assert json.loads(capsys.readouterr().out)["frame_hint"] == "average_y"
+    scene.write_text(scene.read_text().replace('frame_hint = "transported_y"', 'frame_hint = "chord"'))
+    assert cli.main(["run", str(scene)]) == 2
+    err = capsys.readouterr().err
+    assert "frame_hint" in err and err.count("\n") == 1, err
 
 
 def _record_second_order(monkeypatch, name: str) -> list:

@@ -80,12 +80,32 @@ def test_element_inertia_matches_lagrange_and_power_balance():
     assert worst_power < 1e-11
 
 
+def _rolled_states(rng):
+    """Unstrained states turned by -+angle per node about the frame's e3 (a roll-up: 0.6, 0.8, 0.9 pi, where the
+    transported torsion hint blends in the transported y axes) with a twist of 0.3, and its frame hint."""
+    for angle in (0.6 * np.pi, 0.8 * np.pi, 0.9 * np.pi):
+        x, q, *_, ref = random_dynamic_state(rng, 0.0)
+        R = beam.floating_frame(x, q, ref)[0]
+        spin = [-(angle * R[:, 2] + 0.15 * R[:, 0]), angle * R[:, 2] + 0.15 * R[:, 0]]
+        q = jnp.stack([rot.quat_mul(rot.quat_exp(spin[n]), q[n]) for n in range(2)])
+        yield x, q, beam.BeamReference(ref.length, ref.q_offset, frame_hint="transported_y")
+
+
 def test_frame_spin_jacobian_matches_autodiff():
-    """Gamma (delta theta_F = Gamma delta u) equals the spin R_F^T dR_F of the frame by jacfwd, strained states."""
+    """Gamma (delta theta_F = Gamma delta u) equals the spin R_F^T dR_F of the frame by jacfwd: strained states with
+    either torsion hint, and rolled-up ones past Chrono's hint (where the frame's e2 points against the sum of the
+    carried y axes) with the transported one."""
     rng = np.random.default_rng(5)
     worst = 0.0
+    states = []
     for strain in (0.0, 1e-2, 0.3):
         x, q, *_, ref = random_dynamic_state(rng, strain)
+        states += [(x, q, ref), (x, q, beam.BeamReference(ref.length, ref.q_offset, frame_hint="transported_y"))]
+    rolled = list(_rolled_states(rng))
+    for x, q, ref in rolled:
+        carried_y = jax.vmap(rot.quat_to_matrix)(jax.vmap(rot.quat_mul)(q, ref.q_offset))[:, :, 1]
+        assert float(jnp.sum(carried_y, axis=0) @ beam.floating_frame(x, q, ref)[0][:, 1]) < 0.0
+    for x, q, ref in states + rolled:
 
         def frame_of(du):
             return beam.floating_frame(*dyn._apply(x, q, du.reshape(2, 6)), ref)[0]

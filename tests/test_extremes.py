@@ -44,27 +44,34 @@ def test_end_moment_five_full_turns():
 
 
 @pytest.mark.parametrize(
-    "turns, up",
+    "turns, up, frame_hint",
     [
-        (0.45, (0.0, 0.0, 1.0)),
-        (0.99, (0.0, 1.0, 0.0)),
-        pytest.param(0.95, (0.0, 0.0, 1.0), marks=pytest.mark.xfail(
+        (0.45, (0.0, 0.0, 1.0), "average_y"),
+        (0.99, (0.0, 1.0, 0.0), "average_y"),
+        pytest.param(0.95, (0.0, 0.0, 1.0), "average_y", marks=pytest.mark.xfail(
             strict=True, raises=cj.SolverError,
             reason="measured: Newton fails at load factor 0.526, where the end nodes are exactly pi apart: the "
                    "floating frame's torsion hint, the sum of the two nodes' y axes (as in Chrono), vanishes when "
                    "they turn pi apart about an axis normal to y (here the elements' z); the same roll-up about "
-                   "their y axis reaches 0.99 turns (the case above). Known limit, see the robustness report")),
+                   "their y axis reaches 0.99 turns (the case above), and so does frame_hint='transported_y'")),
+        (0.99, (0.0, 0.0, 1.0), "transported_y"),
     ],
 )
-def test_element_local_rotations_near_pi(turns, up):
+def test_element_local_rotations_near_pi(turns, up, frame_hint):
     """One element rolled into a fraction ``turns`` of a circle: its end nodes turn by 2 pi turns relative to each
-    other, each end by pi turns from the chord (0.99 turns: 0.99 pi, rolled about the elements' y axis)."""
-    model = scenes.cantilever_end_moment(1, turns=turns, up=up).build()
+    other, each end by pi turns from the chord (0.99 turns: 0.99 pi, rolled about the elements' y axis; about its z
+    axis only with the transported torsion hint)."""
+    model = scenes.cantilever_end_moment(1, turns=turns, up=up).build(frame_hint=frame_hint)
     res = cj.solve_static(model, steps=8, max_iterations=40)
     err = np.max(np.abs(np.asarray(res.x) - scenes.cantilever_end_moment_solution(1, turns, 1.0)))
-    print(f"\n1 element, up {up}, {2 * turns:g} pi between its end nodes: node error {err:.2e} L, "
+    print(f"\n1 element, up {up}, {frame_hint}, {2 * turns:g} pi between its end nodes: node error {err:.2e} L, "
           f"iterations {np.asarray(res.iterations).tolist()}")
     assert err < 1e-8
+
+
+def test_bad_frame_hint_raises():
+    with pytest.raises(ValueError, match="frame_hint must be one of 'average_y', 'transported_y'"):
+        scenes.cantilever_tip_load(n=2).build(frame_hint="chord")
 
 
 @pytest.mark.parametrize("slenderness", [1.0, 1e2, 1e3, 1e5])

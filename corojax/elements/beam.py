@@ -94,10 +94,17 @@ class BeamReference(eqx.Module):
     **Fields:**
     - ``length``: rest length ``L0`` (scalar).
     - ``q_offset``: ``(2, 4)`` element rest frame in each node's rest frame, ``q_i0^* q_E0``.
+    - ``frame_hint``: static, the torsion hint of the floating frame (``Scene.build(frame_hint=...)``):
+      ``"average_y"`` (default; Chrono's sum of the carried y axes) or ``"transported_y"`` (blended with the y axes
+      carried onto the chord where Chrono's vanishes; see :func:`_torsion_hint`).
     """
 
     length: Float[Array, ""]
     q_offset: Float[Array, "2 4"]
+    frame_hint: str = eqx.field(static=True, default="average_y")
+
+
+FRAME_HINTS = ("average_y", "transported_y")  # BeamReference.frame_hint
 
 
 def rest_frame(x_a: Float[Array, "3"], x_b: Float[Array, "3"], up: Float[Array, "3"]) -> Float[Array, "3 3"]:
@@ -116,11 +123,12 @@ def beam_reference(
     q_a0: Float[Array, "4"],
     q_b0: Float[Array, "4"],
     up: Float[Array, "3"],
+    frame_hint: str = "average_y",
 ) -> BeamReference:
     """Rest data of an element from rest node positions, rest node quaternions and the ``up`` vector."""
     q_e0 = rot.matrix_to_quat(rest_frame(x_a, x_b, up))
     q_offset = jnp.stack([rot.quat_mul(rot.quat_conj(q_a0), q_e0), rot.quat_mul(rot.quat_conj(q_b0), q_e0)])
-    return BeamReference(length=jnp.linalg.norm(x_b - x_a), q_offset=q_offset)
+    return BeamReference(length=jnp.linalg.norm(x_b - x_a), q_offset=q_offset, frame_hint=frame_hint)
 
 
 def apply_increment(x: Positions, q: Quaternions, du: Vector12) -> tuple[Positions, Quaternions]:
@@ -232,15 +240,51 @@ class _Frame(eqx.Module):
     carried: tuple  # two 4-tuples
 
 
+# The torsion hint blends in the transported y axes where ybar . yt (4 at rest) falls below this (see _torsion_hint)
+_HINT_BLEND = 1.0
+
+
+def _transported_y(e1, x_n, y_n):
+    """``y_n`` carried by the smallest rotation that takes ``x_n`` onto ``e1`` (3-tuples): ``y_n - (x_n + e1)
+    (e1 . y_n) / (1 + x_n . e1)``, normal to ``e1``. Undefined only where ``x_n = -e1`` (a local bending rotation of
+    pi, which the local rotations cannot represent anyway); the guard there only keeps NaN out."""
+    b = 1.0 + _dot(x_n, e1)
+    c = _dot(e1, y_n) / jnp.where(b > 0.0, b, jnp.ones_like(b))
+    return tuple(y_n[i] - (x_n[i] + e1[i]) * c for i in range(3))
+
+
+def _torsion_hint(e1, carried) -> tuple:
+    """Reference vector of the frame's Gram-Schmidt (3-tuple): ``h = ybar + w yt``.
+
+    ``ybar = y_A + y_B``, the carried y axes (Chrono's hint), vanishes when the two nodes turn pi apart about an axis
+    normal to y, e.g. an element bent into a half circle, and beyond that points the wrong way (the frame flips).
+    ``yt = y'_A + y'_B`` sums the y axes carried onto the chord by the smallest rotations (:func:`_transported_y`):
+    it keeps pointing along the frame's y axis through any bending. ``w = max(0, 1 - ybar . yt / _HINT_BLEND)^2`` is
+    zero wherever ``ybar . yt >= _HINT_BLEND`` (4 at rest; below 1 only past a local bending rotation of about 75
+    degrees per node, or a relative twist of 120 degrees), so the frame there is exactly Chrono's; it is C1 and grows
+    without bound as ``ybar`` turns against ``yt``. In pure bending or pure twist ``ybar`` and ``yt`` are parallel
+    and the blend changes only the length of ``h``. A relative twist of pi between the nodes (``ybar = yt = 0``)
+    remains undefined: no frame can split it equally."""
+    mats = [_quat_matrix(c) for c in carried]
+    ys = [tuple(m[i][1] for i in range(3)) for m in mats]
+    xs = [tuple(m[i][0] for i in range(3)) for m in mats]
+    ybar = _add(*ys)
+    yt = _add(*(_transported_y(e1, x_n, y_n) for x_n, y_n in zip(xs, ys)))
+    t = jnp.maximum(1.0 - _dot(ybar, yt) / _HINT_BLEND, 0.0)
+    return _add(ybar, _scale(t * t, yt))
+
+
 def _frame(x: Positions, q: Quaternions, ref: BeamReference) -> _Frame:
     chord = tuple(x[1, i] - x[0, i] for i in range(3))
     length = jnp.sqrt(_dot(chord, chord))
     e1 = _scale(1.0 / length, chord)
     carried = tuple(_quat_mul(tuple(q[n, i] for i in range(4)), tuple(ref.q_offset[n, i] for i in range(4)))
                     for n in range(2))
-    # y axes of the carried rest frames, R(q) e_y (second columns), averaged
-    ybar = _add(*(tuple(_quat_matrix(c)[i][1] for i in range(3)) for c in carried))
-    e3 = _unit3(_cross(e1, ybar))
+    if ref.frame_hint == "transported_y":
+        hint = _torsion_hint(e1, carried)
+    else:  # Chrono's: the y axes of the carried rest frames, R(q) e_y (second columns), summed
+        hint = _add(*(tuple(_quat_matrix(c)[i][1] for i in range(3)) for c in carried))
+    e3 = _unit3(_cross(e1, hint))
     e2 = _cross(e3, e1)
     return _Frame(rows=tuple((e1[i], e2[i], e3[i]) for i in range(3)), length=length, carried=carried)
 
@@ -602,9 +646,14 @@ def _matrix_form_force(x: Positions, q: Quaternions, ref: BeamReference, section
     length = jnp.linalg.norm(chord)
     e1 = chord / length
     q_carried = jax.vmap(rot.quat_mul)(q, ref.q_offset)
-    e_y = jnp.zeros_like(chord).at[1].set(1.0)
-    y_nodes = jax.vmap(rot.quat_rotate, in_axes=(0, None))(q_carried, e_y)
-    e3 = jnp.cross(e1, y_nodes[0] + y_nodes[1])
+    if ref.frame_hint == "transported_y":
+        hint = jnp.stack(_torsion_hint(tuple(e1[i] for i in range(3)),
+                                       tuple(tuple(q_carried[n, i] for i in range(4)) for n in range(2))))
+    else:
+        e_y = jnp.zeros_like(chord).at[1].set(1.0)
+        y_nodes = jax.vmap(rot.quat_rotate, in_axes=(0, None))(q_carried, e_y)
+        hint = y_nodes[0] + y_nodes[1]
+    e3 = jnp.cross(e1, hint)
     n2 = jnp.dot(e3, e3)
     e3 = e3 / jnp.sqrt(jnp.where(n2 > 0.0, n2, jnp.ones_like(n2)))
     frame = jnp.stack([e1, jnp.cross(e3, e1), e3], axis=1)
@@ -852,6 +901,8 @@ def frame_spin_jacobian(x: Positions, q: Quaternions, ref: BeamReference) -> Flo
     ``(delta ybar . e3 - (ybar . e1)(e3 . delta c) / L) / (ybar . e2)`` with ``delta ybar . e3 =
     sum_n dphi_n . (y'_n x R_n^T e3)``.
     """
+    if ref.frame_hint == "transported_y":
+        return _frame_spin_jacobian_transported(x, q, ref)
     f = _frame(x, q, ref)
     R_F = _matrix(f.rows)
     e1, e2, e3 = R_F[:, 0], R_F[:, 1], R_F[:, 2]
@@ -864,6 +915,65 @@ def frame_spin_jacobian(x: Positions, q: Quaternions, ref: BeamReference) -> Flo
     twist_phi = jnp.cross(y_n, jnp.einsum("nji,j->ni", R_n, e3)) / ye2  # (2, 3)
     zero = jnp.zeros_like(e1)
     row0 = jnp.concatenate([twist_x, twist_phi[0], -twist_x, twist_phi[1]])
+    row1 = jnp.concatenate([e3 / L, zero, -e3 / L, zero])
+    row2 = jnp.concatenate([-e2 / L, zero, e2 / L, zero])
+    return jnp.stack([row0, row1, row2])
+
+
+def _frame_spin_jacobian_transported(x: Positions, q: Quaternions, ref: BeamReference) -> Float[Array, "3 12"]:
+    """:func:`frame_spin_jacobian` (3, 12) for ``frame_hint="transported_y"``, exact for its frame at any state.
+
+    With the chord ``c = x_B - x_A`` (length ``L``) and the torsion hint ``h`` (:func:`_torsion_hint`): bending spins
+    ``(-e3, e2) . delta c / L`` about ``e2``, ``e3``; twist ``(e3 . delta h - (h . e1)(e3 . delta c) / L) / (h . e2)``.
+    ``e3 . delta h`` in closed form, with the node spins ``omega_n = R_n dphi_n`` (world axes) and
+    ``delta e1 = (I - e1 e1^T) delta c / L``: ``delta y_n = omega_n x y_n``, and for the blended part the
+    derivatives of the transported axes and of the weight (where it is zero, Chrono's hint ``ybar`` alone:
+    ``e3 . delta ybar = sum_n dphi_n . (y'_n x R_n^T e3)``, ``y'_n`` the element's rest y axis in node axes).
+    """
+    f = _frame(x, q, ref)
+    R_F = _matrix(f.rows)
+    e1, e2, e3 = R_F[:, 0], R_F[:, 1], R_F[:, 2]
+    L = f.length
+    R_n = jax.vmap(rot.quat_to_matrix)(q)
+    C = jax.vmap(rot.quat_to_matrix)(jnp.stack([jnp.stack(c) for c in f.carried]))  # carried element frames
+    x_n, y_n = C[:, :, 0], C[:, :, 1]  # (2, 3) world axes
+    ybar = y_n[0] + y_n[1]
+    b = 1.0 + x_n @ e1
+    b = jnp.where(b > 0.0, b, jnp.ones_like(b))
+    c = (y_n @ e1) / b  # (2,)
+    yt = jnp.sum(y_n - (x_n + e1[None, :]) * c[:, None], axis=0)
+    t = jnp.maximum(1.0 - ybar @ yt / _HINT_BLEND, 0.0)
+    w = t * t
+    h = ybar + w * yt
+    p1 = jnp.eye(3, dtype=x.dtype) - jnp.outer(e1, e1)
+    # delta c_n = (dc_c[n] . delta c + dc_w[n] . omega_n)
+    dc_c = (y_n @ p1 - c[:, None] * (x_n @ p1)) / (L * b[:, None])
+    dc_w = (jnp.cross(y_n, e1[None, :]) - c[:, None] * jnp.cross(x_n, e1[None, :])) / b[:, None]
+
+    def of_ybar(g):
+        """``g . delta ybar`` as (coefficient of delta c (3,), of omega_n (2, 3))."""
+        return jnp.zeros_like(g), jnp.cross(y_n, g[None, :])
+
+    def of_yt(g):
+        """``g . delta yt``, likewise."""
+        gx = (x_n + e1[None, :]) @ g  # (2,)
+        coef_w = jnp.cross(y_n, g[None, :]) - c[:, None] * jnp.cross(x_n, g[None, :]) - gx[:, None] * dc_w
+        coef_c = -jnp.sum(c) * (p1 @ g) / L - gx @ dc_c
+        return coef_c, coef_w
+
+    ybar_c, ybar_w = of_ybar(e3)
+    yt_c, yt_w = of_yt(e3)
+    d_ybar_c, d_ybar_w = of_ybar(yt)
+    d_yt_c, d_yt_w = of_yt(ybar)
+    dw = -2.0 * t / _HINT_BLEND  # delta w = dw * delta(ybar . yt)
+    scale = dw * (e3 @ yt)
+    coef_c = ybar_c + w * yt_c + scale * (d_ybar_c + d_yt_c)
+    coef_w = ybar_w + w * yt_w + scale * (d_ybar_w + d_yt_w)
+    he1, he2 = h @ e1, h @ e2
+    twist_c = (coef_c - (he1 / L) * e3) / he2  # coefficient of delta c = dx_B - dx_A
+    twist_phi = jnp.einsum("nji,nj->ni", R_n, coef_w) / he2  # omega_n = R_n dphi_n
+    zero = jnp.zeros_like(e1)
+    row0 = jnp.concatenate([-twist_c, twist_phi[0], twist_c, twist_phi[1]])
     row1 = jnp.concatenate([e3 / L, zero, -e3 / L, zero])
     row2 = jnp.concatenate([-e2 / L, zero, e2 / L, zero])
     return jnp.stack([row0, row1, row2])
