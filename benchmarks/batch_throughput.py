@@ -16,6 +16,8 @@ element in a batch as alone (about 60 us per element and Newton pass, both ways)
 same runs (all threads; less disturbed than wall times when other jobs share the cores). The loop calls
 ``cj.solve_static`` once per variant on models built beforehand (one compiled program reused: only the per-call
 dispatch and the unbatched run are timed). ``--chunk-size`` is passed to ``cj.batch.solve_static``.
+``--pass-costs B`` also times the parts of one Newton pass per item (force kernel, residual, residual and tangent,
+dense and band solves) in a ``B``-item ``vmap``: the floor under the batch time.
 
 Scaling: the batch is split over two processes joined by ``jax.distributed`` (gloo collectives, 127.0.0.1),
 each pinned with ``os.sched_setaffinity`` to its own core, against one process pinned to one core running the
@@ -184,6 +186,52 @@ def plot(rows, path: str) -> None:
     fig.savefig(path, dpi=120)
 
 
+def pass_costs(size: int, tangent: str, repeats: int = 20) -> dict:
+    """Per-item cost of the parts of one batched Newton pass over ``size`` variants (one ``vmap``, at the reference
+    state, load factor 1/2): the beam force kernel alone, the assembled residual, the residual with the tangent values
+    (``tangent``), and the linear solve of each solver; medians of ``repeats`` calls after a compiling one. The floor
+    a batch of ``passes`` Newton passes cannot go below is ``passes`` times the residual."""
+    import jax  # noqa: PLC0415
+    import jax.numpy as jnp  # noqa: PLC0415
+
+    import corojax as cj  # noqa: PLC0415
+    from corojax import assembly  # noqa: PLC0415
+    from corojax.elements import beam  # noqa: PLC0415
+
+    models = cj.batch.stack([build(P) for P in loads(size)])
+    strategy = solver_options(tangent, "auto")["tangent"]
+
+    def median_us(fn, *args):
+        jax.block_until_ready(fn(*args))
+        runs = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            runs.append(time.perf_counter() - t0)
+        return 1e6 * statistics.median(runs) / size
+
+    def kernel(m):
+        xe, qe = assembly._beam_state(m, m.x0, m.q0)
+        return jax.vmap(beam.internal_force)(xe, qe, m.beams.reference, m.beams.section)
+
+    half = jnp.asarray(0.5)
+    both = jax.jit(jax.vmap(lambda m: assembly.residual_and_tangent(m, m.x0, m.q0, half, strategy)))
+    out = {
+        "batch": size,
+        "tangent": tangent,
+        "force_kernel_us": median_us(jax.jit(jax.vmap(kernel)), models),
+        "residual_us": median_us(jax.jit(jax.vmap(lambda m: assembly.residual(m, m.x0, m.q0, half))), models),
+        "residual_and_tangent_us": median_us(both, models),
+    }
+    r, values = both(models)
+    pattern = cj.batch.item(models, 0).dofs.pattern()
+    for name in ("dense", "banded"):
+        solver = solver_options(tangent, name)["linear_solver"]
+        state = solver.init(pattern)
+        out[f"{name}_solve_us"] = median_us(jax.jit(jax.vmap(lambda v, b: solver.solve(state, v, b))), values, -r)
+    return out
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--worker":
         worker(sys.argv[2:])
@@ -199,6 +247,8 @@ def main() -> None:
                         help="one or more; the scaling run uses the first")
     parser.add_argument("--chunk-size", type=int, default=None,
                         help="cj.batch.solve_static's chunk_size (default: its default; 0: one vmap)")
+    parser.add_argument("--pass-costs", type=int, default=0, metavar="B",
+                        help="also time the parts of one Newton pass per item of a B-item vmap (0: skip)")
     parser.add_argument("--out")
     parser.add_argument("--plot")
     args = parser.parse_args()
@@ -215,6 +265,8 @@ def main() -> None:
         "settings": {"steps": args.steps, "repeats": args.repeats, "solver": args.solver, "chunk_size": chunk_size},
         "rows": rows,
     }
+    if args.pass_costs:
+        report["pass_costs"] = pass_costs(args.pass_costs, args.tangent[0])
     if args.scaling_batch:
         report["scaling"] = scaling(args.scaling_batch, args.steps, args.repeats, args.tangent[0], args.solver[0])
         report["scaling"]["load_average_after"] = os.getloadavg()

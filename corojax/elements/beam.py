@@ -20,6 +20,9 @@ rotates ``y_A`` and ``y_B`` alike), it splits a relative twist equally between t
 an unstrained state is exactly the spin-fitter matrix ``G`` of eq. (5): twist ``= (w_Ax + w_Bx) / 2`` and chord
 rotation ``= (dx_B - dx_A) / L`` transversally. It is undefined only when ``ybar`` is parallel to the chord
 (a relative twist of pi between the two nodes or a 90-degree local bending rotation: far outside small strain).
+That is Chrono's frame (``BeamReference.frame_hint = "average_y"``, the default); ``"transported_y"`` keeps it
+wherever ``ybar`` is healthy and blends in the y axes carried onto the chord before ``ybar`` vanishes
+(:func:`_torsion_hint`), so an element may bend past the 90-degree local rotation.
 
 **Local deformations** ``d = (u_A, theta_A, u_B, theta_B)`` in F axes: ``u_i = R_F^T (x_i - x_F) - u0_i`` (only the
 axial components are non-zero, ``-+(L - L0)/2``), ``theta_i = log(q_F^* q_i q_offset[i])`` (rotation vectors).
