@@ -48,7 +48,7 @@ from .progress import AbstractProgressMeter, NoProgressMeter, TextProgressMeter,
 from .scene import Scene  # noqa: E402
 from .sections import BeamSection, Material, SolidMaterial  # noqa: E402
 from .statics import RESULTS, ArcLengthPath, SolverError, StaticPath, StaticResult, arc_length, solve_static  # noqa: E402
-from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, SymmetricCRFTangent  # noqa: E402
+from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, ExactTangent, SymmetricCRFTangent  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -90,6 +90,7 @@ __all__ = [
     "Material",
     "CRFTangent",
     "Dense",
+    "ExactTangent",
     "Model",
     "RESULTS",
     "Scene",

@@ -29,7 +29,8 @@ __all__ = ["main"]
 def _tangent(name):
     import corojax as cj
 
-    return {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}[name]
+    return {"autodiff": cj.AutodiffTangent(), "exact": cj.ExactTangent(), "crf": cj.CRFTangent(),
+            "symmetric": cj.SymmetricCRFTangent()}[name]
 
 
 def _frame_hint(model):
@@ -342,7 +343,7 @@ def main(argv=None) -> int:
     run.add_argument("scene", help=f"a canonical scene ({', '.join(sorted(CANONICAL))}) or a .toml scene file")
     run.add_argument("--elements", type=int, default=None, help="number of elements (canonical scenes)")
     run.add_argument("--steps", type=int, default=None, help="load steps (default 10, or the file's)")
-    run.add_argument("--tangent", choices=["autodiff", "crf", "symmetric"], default=None, help="default autodiff")
+    run.add_argument("--tangent", choices=["autodiff", "exact", "crf", "symmetric"], default=None, help="default autodiff")
     run.add_argument("--kinematics", choices=KINEMATICS, default=None,
                      help="default corotational (or the file's); linear: small rotations only")
     run.add_argument("--second-order", action="store_true",

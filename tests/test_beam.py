@@ -17,6 +17,7 @@ increment = jax.jit(beam.apply_increment)
 crf = jax.jit(beam.crf_tangent, static_argnames="geometric_H")
 crf_sym = jax.jit(beam.symmetric_crf_tangent)
 autodiff = jax.jit(beam.autodiff_tangent)
+exact = jax.jit(beam.exact_force_and_tangent)
 energy_grad = jax.jit(beam.energy_gradient)
 
 SECTION = cj.BeamSection(E=2.1e11, G=8.0e10, A=3.0e-4, Iy=2.0e-8, Iz=4.5e-8, J=3.0e-8, density=7800.0)
@@ -289,6 +290,40 @@ def test_hand_tangents_equal_autodiff_at_rigidly_rotated_unstrained_states():
             crf_sym(xm, qm, ref, SECTION),
         ):
             assert relative(K, K_ad) < 1e-8
+
+
+def test_exact_tangent_equals_autodiff_and_its_force_is_eq7():
+    """The hand-assembled exact tangent equals jax.jacfwd of the force at rigidly rotated, strained (local rotations
+    up to 1.2 rad) and rolled-up states (the transported torsion hint past its blend), and its force is eq. (7)."""
+    rng = np.random.default_rng(21)
+    states = []
+    x, q, ref = random_element(rng)
+    states += [(*rigid_motion(x, q, qr, jnp.asarray(rng.normal(size=3))), ref) for qr in rigid_rotations(rng, x)]
+    for amplitude in (1e-3, 0.1, 0.4):
+        for _ in range(4):
+            x, q, ref = random_element(rng)
+            states.append((*increment(x, q, strain_increment(rng, amplitude, float(ref.length))), ref))
+    x, q, ref = random_element(rng)
+    hinted = beam.BeamReference(ref.length, ref.q_offset, frame_hint="transported_y")
+    for angle in (0.6 * np.pi, 0.9 * np.pi):
+        states.append((*_bent(x, q, hinted, angle, twist=0.3), hinted))
+    worst = 0.0
+    for xs, qs, r in states:
+        f, K = exact(xs, qs, r, SECTION)
+        f_ref = force(xs, qs, r, SECTION)
+        np.testing.assert_allclose(np.asarray(f), np.asarray(f_ref), atol=1e-12 * float(jnp.max(jnp.abs(f_ref))) + 1e-9)
+        worst = max(worst, relative(K, autodiff(xs, qs, r, SECTION)))
+    assert worst < 1e-12, worst
+
+
+def test_exact_tangent_newton_matches_autodiff_newton():
+    """Same matrix, same Newton: the 45-degree bend with ExactTangent takes the autodiff solve's iterations to the
+    same equilibrium."""
+    model = cj.scenes.bend_45(8).build()
+    a = cj.solve_static(model, steps=4, tangent=cj.AutodiffTangent())
+    b = cj.solve_static(model, steps=4, tangent=cj.ExactTangent())
+    assert np.asarray(b.iterations).tolist() == np.asarray(a.iterations).tolist()
+    np.testing.assert_allclose(np.asarray(b.x), np.asarray(a.x), atol=1e-10)
 
 
 def tangent_differences(amplitudes, n_samples=8, seed=6):

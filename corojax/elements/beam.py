@@ -607,6 +607,63 @@ def crf_force_and_tangent(
     return f, K + _blockdiag([z3, rot.skew(f[3:6]), z3, rot.skew(f[9:12])])
 
 
+def exact_force_and_tangent(
+    x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection
+) -> tuple[Vector12, Matrix12]:
+    """Internal force of eq. (7) (12,) and its exact derivative in the increments ``(dx, dphi node frame)`` (12, 12),
+    by the chain rule through the floating-frame quantities: the same matrix as :func:`autodiff_tangent` (to
+    round-off) at a fraction of its cost.
+
+    ``f = R_alpha p`` with ``p = P^T H^T K_local d`` a function of ``l = (L, theta_A, theta_B)`` only (7 scalars:
+    ``P`` depends on the current length, ``H`` on the local rotations). So ``delta f = R_alpha (dp/dl)(dl/du) delta
+    u`` plus the rotation of ``R_alpha``: ``delta(R_F v) = -R_F [v]x Gamma delta u`` (``Gamma`` =
+    :func:`frame_spin_jacobian`) on every block, and ``+[f_m]x dphi_n`` on the moments (node axes). ``dp/dl`` is
+    ``jax.jacfwd`` of the small map ``l -> p`` (7 directions); ``dl/du``: ``delta L = e1 . (dx_B - dx_A)``,
+    ``delta theta_n = Lambda(theta_n) (R_F^T R_n dphi_n - Gamma delta u)``."""
+    f_ = _frame(x, q, ref)
+    _, theta_a, theta_b = _local_deformation(f_, ref)
+    R_F = _matrix(f_.rows)
+    dtype = R_F.dtype
+    W, c = _modes(ref, section)
+    w_unit, w_inv = jnp.asarray(_W_UNIT, dtype), jnp.asarray(_W_INV_L0, dtype)
+
+    def p_of(ell):
+        L, ta, tb = ell[0], ell[1:4], ell[4:7]
+        half = 0.5 * (L - ref.length)
+        zero = jnp.zeros_like(half)
+        d = jnp.stack([-half, zero, zero, ta[0], ta[1], ta[2], half, zero, zero, tb[0], tb[1], tb[2]])
+        stress = c * (w_unit @ d + (w_inv @ d) / ref.length)
+        f_local = stress @ w_unit + (stress @ w_inv) / ref.length
+        k = _Kinematics(frame=R_F, length=L, d=d, rot_a=R_F, rot_b=R_F, lam_a=rot.Lambda(ta), lam_b=rot.Lambda(tb))
+        out = k.p_transpose(k.h_transpose(f_local[None, :]))[0]
+        return out, out
+
+    ell = jnp.concatenate([f_.length[None], jnp.stack(theta_a), jnp.stack(theta_b)])
+    dp_dl, p = jax.jacfwd(p_of, has_aux=True)(ell)  # (12, 7), (12,)
+    gamma = frame_spin_jacobian(x, q, ref)  # (3, 12)
+    R_n = jax.vmap(rot.quat_to_matrix)(q)
+    e1 = R_F[:, 0]
+    zero3 = jnp.zeros((3, 3), dtype)
+    eye3 = jnp.eye(3, dtype=dtype)
+    select = [jnp.concatenate([zero3, eye3, zero3, zero3], axis=1), jnp.concatenate([zero3, zero3, zero3, eye3], axis=1)]
+    dlength = jnp.concatenate([-e1, jnp.zeros(3, dtype), e1, jnp.zeros(3, dtype)])
+    lams = (rot.Lambda(ell[1:4]), rot.Lambda(ell[4:7]))
+    dtheta = [lams[n] @ (R_F.T @ R_n[n] @ select[n] - gamma) for n in range(2)]
+    dp = dp_dl @ jnp.concatenate([dlength[None], dtheta[0], dtheta[1]], axis=0)  # (12, 12)
+    blocks_p = p.reshape(4, 3)
+    to_node = [R_n[0].T @ R_F, R_n[1].T @ R_F]
+    rotations = [R_F, to_node[0], R_F, to_node[1]]
+    f_blocks = [rotations[i] @ blocks_p[i] for i in range(4)]
+    rows = []
+    for i in range(4):
+        Ri = rotations[i]
+        K_i = Ri @ dp[3 * i:3 * i + 3] - Ri @ rot.skew(blocks_p[i]) @ gamma
+        if i in (1, 3):
+            K_i = K_i + rot.skew(f_blocks[i]) @ select[i // 2]
+        rows.append(K_i)
+    return jnp.concatenate(f_blocks), jnp.concatenate(rows, axis=0)
+
+
 def symmetric_crf_tangent(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> Matrix12:
     """Symmetrized CRF tangent (12, 12): the second output of :func:`symmetric_crf_force_and_tangent`."""
     return symmetric_crf_force_and_tangent(x, q, ref, section)[1]
