@@ -149,9 +149,9 @@ class AutodiffTangent(AbstractTangent):
 class ExactTangent(AutodiffTangent):
     """The exact derivative of the beam force, as :class:`AutodiffTangent`, assembled by hand
     (:func:`~corojax.elements.beam.exact_force_and_tangent`: the chain rule through the floating frame's spin
-    ``Gamma``, the local rotations and a 7-direction ``jacfwd`` of the local force). The same matrix to round-off and
-    so the same Newton iterates, at about a sixth of the per-element cost (measured: 8.2 against 47 us per element
-    and evaluation of force and tangent, 10,000 elements). Solids and linear kinematics as :class:`AutodiffTangent`."""
+    ``Gamma`` and the local rotations). The same matrix to round-off and so the same Newton iterates, at a fraction
+    of the per-element cost (measured: 4.4 against 66 us per element and evaluation of force and tangent, 10,000
+    strained elements; ``benchmarks/tangent_cost.py``). Solids and linear kinematics as :class:`AutodiffTangent`."""
 
     def beam(self, x, q, ref, section):
         return beam.exact_force_and_tangent(x, q, ref, section)[1]

@@ -617,51 +617,50 @@ def exact_force_and_tangent(
     ``f = R_alpha p`` with ``p = P^T H^T K_local d`` a function of ``l = (L, theta_A, theta_B)`` only (7 scalars:
     ``P`` depends on the current length, ``H`` on the local rotations). So ``delta f = R_alpha (dp/dl)(dl/du) delta
     u`` plus the rotation of ``R_alpha``: ``delta(R_F v) = -R_F [v]x Gamma delta u`` (``Gamma`` =
-    :func:`frame_spin_jacobian`) on every block, and ``+[f_m]x dphi_n`` on the moments (node axes). ``dp/dl`` is
-    ``jax.jacfwd`` of the small map ``l -> p`` (7 directions); ``dl/du``: ``delta L = e1 . (dx_B - dx_A)``,
-    ``delta theta_n = Lambda(theta_n) (R_F^T R_n dphi_n - Gamma delta u)``."""
-    f_ = _frame(x, q, ref)
-    _, theta_a, theta_b = _local_deformation(f_, ref)
-    R_F = _matrix(f_.rows)
-    dtype = R_F.dtype
-    W, c = _modes(ref, section)
-    w_unit, w_inv = jnp.asarray(_W_UNIT, dtype), jnp.asarray(_W_INV_L0, dtype)
-
-    def p_of(ell):
-        L, ta, tb = ell[0], ell[1:4], ell[4:7]
-        half = 0.5 * (L - ref.length)
-        zero = jnp.zeros_like(half)
-        d = jnp.stack([-half, zero, zero, ta[0], ta[1], ta[2], half, zero, zero, tb[0], tb[1], tb[2]])
-        stress = c * (w_unit @ d + (w_inv @ d) / ref.length)
-        f_local = stress @ w_unit + (stress @ w_inv) / ref.length
-        k = _Kinematics(frame=R_F, length=L, d=d, rot_a=R_F, rot_b=R_F, lam_a=rot.Lambda(ta), lam_b=rot.Lambda(tb))
-        out = k.p_transpose(k.h_transpose(f_local[None, :]))[0]
-        return out, out
-
-    ell = jnp.concatenate([f_.length[None], jnp.stack(theta_a), jnp.stack(theta_b)])
-    dp_dl, p = jax.jacfwd(p_of, has_aux=True)(ell)  # (12, 7), (12,)
-    gamma = frame_spin_jacobian(x, q, ref)  # (3, 12)
-    R_n = jax.vmap(rot.quat_to_matrix)(q)
-    e1 = R_F[:, 0]
+    :func:`frame_spin_jacobian`) on every block, and ``+[f_m]x dphi_n`` on the moments (node axes). ``dp/dl`` in
+    closed form: ``P^T H^T K_local`` on the axial and rotational columns, ``d(Lambda^T m)/d theta``
+    (:func:`_dLambdaT_m`) on the moment blocks, and the current length in ``P``'s spin fitter; ``dl/du``:
+    ``delta L = e1 . (dx_B - dx_A)``, ``delta theta_n = Lambda(theta_n) (R_F^T R_n dphi_n - Gamma delta u)``.
+    Evaluated as :func:`crf_force_and_tangent`, a sum of 10 outer products of 12-vectors plus the node-moment blocks
+    (written with matrix products, XLA:CPU recomputed the shared work for every entry: 7-9 us per element).
+    """
+    k, W, c, f_local, p = _force_terms(x, q, ref, section)
+    dtype = p.dtype
+    L = k.length
+    # dp/dl, one row per direction (L, theta_A, theta_B): d(H^T f_l)/dl rows, then P^T, plus the length in P^T
+    # rows of K_local = W^T diag(c) W: its axial combination (u_B - u_A) / 2 and the six rotation rows, as sums
+    # over the 6 modes (elementwise under vmap)
+    coef = c[:, None] * jnp.concatenate([0.5 * (W[:, 6:7] - W[:, 0:1]), W[:, 3:6], W[:, 9:12]], axis=1)  # (6, 7)
+    cols = sum(coef[m][:, None] * W[m][None, :] for m in range(6))  # (7, 12)
     zero3 = jnp.zeros((3, 3), dtype)
-    eye3 = jnp.eye(3, dtype=dtype)
-    select = [jnp.concatenate([zero3, eye3, zero3, zero3], axis=1), jnp.concatenate([zero3, zero3, zero3, eye3], axis=1)]
-    dlength = jnp.concatenate([-e1, jnp.zeros(3, dtype), e1, jnp.zeros(3, dtype)])
-    lams = (rot.Lambda(ell[1:4]), rot.Lambda(ell[4:7]))
-    dtheta = [lams[n] @ (R_F.T @ R_n[n] @ select[n] - gamma) for n in range(2)]
-    dp = dp_dl @ jnp.concatenate([dlength[None], dtheta[0], dtheta[1]], axis=0)  # (12, 12)
-    blocks_p = p.reshape(4, 3)
-    to_node = [R_n[0].T @ R_F, R_n[1].T @ R_F]
-    rotations = [R_F, to_node[0], R_F, to_node[1]]
-    f_blocks = [rotations[i] @ blocks_p[i] for i in range(4)]
-    rows = []
-    for i in range(4):
-        Ri = rotations[i]
-        K_i = Ri @ dp[3 * i:3 * i + 3] - Ri @ rot.skew(blocks_p[i]) @ gamma
-        if i in (1, 3):
-            K_i = K_i + rot.skew(f_blocks[i]) @ select[i // 2]
-        rows.append(K_i)
-    return jnp.concatenate(f_blocks), jnp.concatenate(rows, axis=0)
+    zero_row = jnp.zeros((1, 3), dtype)
+    zero73 = jnp.zeros((7, 3), dtype)
+    z = jnp.zeros((3,), dtype)
+    # d(Lambda_n^T m_n)/d theta_n at fixed m_n, on the moment blocks of H^T f_l
+    extra_a = jnp.concatenate([zero_row, _dLambdaT_m(k.d[3:6], f_local[3:6]).T, zero3])
+    extra_b = jnp.concatenate([zero_row, zero3, _dLambdaT_m(k.d[9:12], f_local[9:12]).T])
+    dp_rows = k.p_transpose(k.h_transpose(cols) + jnp.concatenate([zero73, extra_a, zero73, extra_b], axis=1))
+    h = k.h_transpose(f_local[None, :])[0]
+    # P^T y = y - G^T S^T y with G^T's translational part (0, -s2, s1) / L: its derivative in L
+    dg = jnp.stack([jnp.zeros_like(L), (h[5] + h[11]) / L**2, -(h[4] + h[10]) / L**2])
+    dp_rows = dp_rows + jnp.concatenate([jnp.concatenate([-dg, z, dg, z])[None], jnp.zeros((6, 12), dtype)])
+    # dl/du rows (7, 12)
+    gamma = frame_spin_jacobian(x, q, ref)  # (3, 12)
+    e1 = k.frame[:, 0]
+    dlength = jnp.concatenate([-e1, z, e1, z])
+
+    def dtheta(lam, to_node, n):
+        # Lambda (R_F^T R_n E_n - Gamma): rows of the spin part, written out (3 x 3 times 3 x 12)
+        spin = jnp.concatenate([zero3, to_node.T, zero3, zero3] if n == 0 else [zero3, zero3, zero3, to_node.T],
+                               axis=1) - gamma
+        return jnp.stack([lam[i, 0] * spin[0] + lam[i, 1] * spin[1] + lam[i, 2] * spin[2] for i in range(3)])
+
+    dl_du = jnp.concatenate([dlength[None], dtheta(k.lam_a, k.rot_a, 0), dtheta(k.lam_b, k.rot_b, 1)])
+    U = k.rotate(dp_rows)  # (7, 12): R_alpha dp/dl_j
+    a = k.rotate(_skew_rows(p, (True, True, True, True)))  # (3, 12): R_alpha [p]x e_r
+    K = _outer_sum(jnp.concatenate([U, -a]), jnp.concatenate([dl_du, gamma]))
+    f = k.rotate(p[None, :])[0]
+    return f, K + _blockdiag([zero3, rot.skew(f[3:6]), zero3, rot.skew(f[9:12])])
 
 
 def symmetric_crf_tangent(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> Matrix12:
