@@ -29,8 +29,11 @@ __all__ = ["main"]
 def _tangent(name):
     import corojax as cj
 
-    return {"autodiff": cj.AutodiffTangent(), "exact": cj.ExactTangent(), "crf": cj.CRFTangent(),
-            "symmetric": cj.SymmetricCRFTangent()}[name]
+    strategies = {"autodiff": cj.AutodiffTangent(), "exact": cj.ExactTangent(), "crf": cj.CRFTangent(),
+                  "symmetric": cj.SymmetricCRFTangent()}
+    if name not in strategies:  # a scene file's [analysis] tangent (the flag is checked by argparse)
+        raise ValueError(f"[analysis] tangent must be one of {', '.join(map(repr, strategies))}, got {name!r}")
+    return strategies[name]
 
 
 def _frame_hint(model):

@@ -193,6 +193,10 @@ kinematics = "linear"
     assert cli.main(["run", str(scene)]) == 2
     err = capsys.readouterr().err
     assert "frame_hint" in err and err.count("\n") == 1, err
+    scene.write_text(scene.read_text().replace('frame_hint = "chord"', 'tangent = "secant"'))
+    assert cli.main(["run", str(scene)]) == 2
+    err = capsys.readouterr().err
+    assert "tangent" in err and "secant" in err and err.count("\n") == 1, err
 
 
 def _record_second_order(monkeypatch, name: str) -> list:
