@@ -6,6 +6,8 @@ import datetime
 import json
 import os
 import platform
+import statistics
+import time
 
 
 def machine(**versions) -> dict:
@@ -34,3 +36,18 @@ def emit(report: dict, out: str | None = None, indent: int = 2) -> str:
             f.write(text + "\n")
         os.replace(tmp, out)
     return text
+
+
+def timed(call, repeats: int):
+    """``call()`` once (compiling where new), then ``repeats`` times: (first result, first call s, median s)."""
+    import jax  # noqa: PLC0415
+
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(call())
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(call())
+        runs.append(time.perf_counter() - t0)
+    return out, first, statistics.median(runs) if runs else first

@@ -202,13 +202,7 @@ def pass_costs(size: int, tangent: str, repeats: int = 20) -> dict:
     strategy = solver_options(tangent, "auto")["tangent"]
 
     def median_us(fn, *args):
-        jax.block_until_ready(fn(*args))
-        runs = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(*args))
-            runs.append(time.perf_counter() - t0)
-        return 1e6 * statistics.median(runs) / size
+        return 1e6 * timed(lambda: fn(*args), repeats)[1] / size
 
     def kernel(m):
         xe, qe = assembly._beam_state(m, m.x0, m.q0)

@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
 import time
 
@@ -53,14 +52,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import diffrax  # noqa: E402
-import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import corojax as cj  # noqa: E402
 import dynamics_accuracy  # noqa: E402
 import solid_convergence  # noqa: E402
-from _common import emit, machine  # noqa: E402
+from _common import emit, machine, timed  # noqa: E402
 
 TANGENTS = {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}
 DTYPES = {"float64": jnp.float64, "float32": jnp.float32}
@@ -71,19 +69,6 @@ STATUS_NAMES = ("successful", "newton_failed", "singular_tangent", "nonfinite_re
 
 def status_name(result) -> str:
     return next(n for n in STATUS_NAMES if bool(result.status == getattr(cj.RESULTS, n)))
-
-
-def timed(call, repeats: int):
-    """``call()`` once (compiling where new), then ``repeats`` times: (first result, first call s, median s)."""
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(call())
-    first = time.perf_counter() - t0
-    runs = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(call())
-        runs.append(time.perf_counter() - t0)
-    return out, first, statistics.median(runs) if runs else first
 
 
 def log(record: dict) -> None:

@@ -16,28 +16,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
-import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # this checkout's corojax
 
-from _common import emit, machine  # noqa: E402
-
-
-def timed(fn, repeats: int):
-    import jax  # noqa: PLC0415
-
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn())
-    first = time.perf_counter() - t0
-    runs = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        runs.append(time.perf_counter() - t0)
-    return out, first, statistics.median(runs)
+from _common import emit, machine, timed  # noqa: E402
 
 
 def main() -> None:
@@ -56,7 +40,6 @@ def main() -> None:
 
     import corojax as cj  # noqa: PLC0415
     from corojax import assembly  # noqa: PLC0415
-    from corojax.elements import beam  # noqa: PLC0415
 
     strategies = {"autodiff": cj.AutodiffTangent(), "exact": cj.ExactTangent(), "crf": cj.CRFTangent()}
     model = cj.scenes.bend_45(8).build()
