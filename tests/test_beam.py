@@ -304,7 +304,7 @@ def test_exact_tangent_equals_autodiff_and_its_force_is_eq7():
             x, q, ref = random_element(rng)
             states.append((*increment(x, q, strain_increment(rng, amplitude, float(ref.length))), ref))
     x, q, ref = random_element(rng)
-    hinted = beam.BeamReference(ref.length, ref.q_offset, frame_hint="transported_y")
+    hinted = _transported(ref)
     for angle in (0.6 * np.pi, 0.9 * np.pi):
         states.append((*_bent(x, q, hinted, angle, twist=0.3), hinted))
     worst = 0.0
