@@ -6,7 +6,7 @@ and the same batch on one process pinned to one core vs two processes pinned to 
     python benchmarks/batch_throughput.py --tangent crf autodiff --scaling-batch 0     # both tangents, no scaling
 
 Variants: ``scenes.bend_45(n=8, load=P)`` with P spread over 300..600 (the published load levels), 4 load steps,
-``--tangent`` (default ``crf``: ``cj.CRFTangent()``; ``autodiff``, ``symmetric``) and ``--solver`` (default
+``--tangent`` (default ``crf``: ``cj.CRFTangent()``; ``autodiff``, ``symmetric``, ``exact``) and ``--solver`` (default
 ``auto``: the default solver, dense LU for these 48 dofs; ``dense``, ``sparse``, ``banded``: ``cj.linalg.Banded()``,
 the band LU; one or more), the same settings for the loop and the batch. Why CRF by default: the batch amortizes the per-operation cost of the compiled Newton loop, which
 dominates a single solve of 8 elements with the CRF tangent; the exact (``jax.jacfwd``) tangent costs as much per
@@ -57,7 +57,8 @@ def solver_options(tangent: str, solver: str) -> dict:
     """The keyword arguments of ``solve_static`` for ``--tangent`` and ``--solver`` (the same for batch and loop)."""
     import corojax as cj  # noqa: PLC0415
 
-    tangents = {"crf": cj.CRFTangent(), "autodiff": cj.AutodiffTangent(), "symmetric": cj.SymmetricCRFTangent()}
+    tangents = {"crf": cj.CRFTangent(), "autodiff": cj.AutodiffTangent(), "symmetric": cj.SymmetricCRFTangent(),
+                "exact": cj.ExactTangent()}
     solvers = {"auto": None, "dense": cj.Dense(), "sparse": cj.SparseDirect(), "banded": cj.linalg.Banded()}
     options = {"tangent": tangents[tangent]}
     if solvers[solver] is not None:
@@ -235,7 +236,7 @@ def main() -> None:
     parser.add_argument("--scaling-batch", type=int, default=1000, help="0 skips the 1 vs 2 process run")
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--tangent", nargs="+", choices=["crf", "autodiff", "symmetric"], default=["crf"],
+    parser.add_argument("--tangent", nargs="+", choices=["crf", "autodiff", "symmetric", "exact"], default=["crf"],
                         help="one or more; the scaling run uses the first")
     parser.add_argument("--solver", nargs="+", choices=["auto", "dense", "sparse", "banded"], default=["auto"],
                         help="one or more; the scaling run uses the first")

@@ -3,7 +3,7 @@ time apart from compilation.
 
 Problems (``problem`` of each record):
 
-- ``bend_45``: ``cj.scenes.bend_45`` (tip load 600). Default: 8 elements, ``AutodiffTangent``, 4 load steps,
+- ``bend_45``: ``cj.scenes.bend_45`` (tip load 600). Default: 8 elements, ``ExactTangent``, 4 load steps,
   ``tol = 1e-8`` (``increment_tol = 1e-6``), float64, co-rotational kinematics. Knobs: ``elements`` 4 / 8 / 16 /
   32, ``tangent``, ``steps`` 1 / 2 / 4 / 8 / 16, ``tol`` 1e-4 ... 1e-10 (``increment_tol = 100 tol``, the default
   ratio), ``dtype``, ``newton`` plain / line search (``line_search_steps=8``) / second order
@@ -60,7 +60,8 @@ import dynamics_accuracy  # noqa: E402
 import solid_convergence  # noqa: E402
 from _common import emit, machine, timed  # noqa: E402
 
-TANGENTS = {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}
+TANGENTS = {"exact": cj.ExactTangent(), "autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(),
+            "symmetric": cj.SymmetricCRFTangent()}
 DTYPES = {"float64": jnp.float64, "float32": jnp.float32}
 NEWTON = {"plain": {}, "line search": {"line_search_steps": 8}, "second order": {"second_order": True}}
 STATUS_NAMES = ("successful", "newton_failed", "singular_tangent", "nonfinite_residual", "invalid_model",
@@ -93,11 +94,11 @@ def bend(args, load_factor: float = 1.0) -> tuple[list[dict], dict]:
     quick = args.quick
     problem = "bend_45" if load_factor == 1.0 else "bend_45_small"
     load = 600.0 * load_factor
-    default = dict(elements=8, tangent="autodiff", steps=4, tol=1e-8, dtype="float64", kinematics="corotational",
+    default = dict(elements=8, tangent="exact", steps=4, tol=1e-8, dtype="float64", kinematics="corotational",
                    newton="plain")
     knobs = {
         "elements": [4, 8] if quick else [4, 8, 16, 32],
-        "tangent": ["autodiff", "crf"] if quick else ["autodiff", "crf", "symmetric"],
+        "tangent": ["exact", "crf"] if quick else ["exact", "autodiff", "crf", "symmetric"],
         "steps": [2, 4] if quick else [1, 2, 4, 8, 16],
         "tol": [1e-4, 1e-8] if quick else [1e-4, 1e-6, 1e-8, 1e-10],
         "dtype": ["float64", "float32"],
@@ -110,7 +111,7 @@ def bend(args, load_factor: float = 1.0) -> tuple[list[dict], dict]:
         knobs = {k: v for k, v in knobs.items() if k in args.knobs}
     n_ref = 32 if quick else 64
     t0 = time.perf_counter()
-    ref_model, ref, _, _ = bend_solve(n_ref, "autodiff", 8, 1e-12, "float64", 0, load=load)
+    ref_model, ref, _, _ = bend_solve(n_ref, "exact", 8, 1e-12, "float64", 0, load=load)
     ref_s = time.perf_counter() - t0
     tip_ref = np.asarray(ref.x[-1], dtype=np.float64)
     travel = float(np.linalg.norm(tip_ref - np.asarray(ref_model.x0[-1])))
@@ -264,7 +265,7 @@ def solid_block(args) -> tuple[list[dict], dict]:
 PROBLEMS = {"bend_45": bend, "bend_45_small": bend_small, "pendulum": pendulum, "solid_block": solid_block}
 PANELS = {  # problem -> (y key, title, y label) of each panel
     "bend_45": [
-        ("error", "45-degree bend: tip error vs 64 elements\n(default: 8 elements, autodiff, 4 steps, tol 1e-8, float64)",
+        ("error", "45-degree bend: tip error vs 64 elements\n(default: 8 elements, exact tangent, 4 steps, tol 1e-8, float64)",
          "tip error / tip travel"),
         ("solver_error", "45-degree bend: the solver's share (8 elements)", "tip error vs 8 elements at tol 1e-10 / travel"),
     ],

@@ -205,7 +205,7 @@ def _run(args) -> int:
     model = scenes.CANONICAL[args.scene](**kwargs).build(kinematics=args.kinematics or "corotational",
                                                          frame_hint=args.frame_hint or "average_y")
     steps = 10 if args.steps is None else args.steps
-    tangent = args.tangent or "autodiff"
+    tangent = args.tangent or "exact"
     result, seconds = _timed(lambda: cj.solve_static(model, steps=steps, tangent=_tangent(tangent), throw=False,
                                                      progress_meter=_meter(args), second_order=args.second_order))
     return _static_report(args.scene, model, result, steps, tangent, args.second_order, model.n_nodes - 1, seconds,
@@ -236,7 +236,7 @@ def _run_file(args) -> int:
             int(analysis.get("save_every", 1)), _meter(args),
         )
         return _dynamic_report(label, model, traj, settings, tip, seconds, args)
-    tangent = args.tangent or analysis.pop("tangent", "autodiff")
+    tangent = args.tangent or analysis.pop("tangent", "exact")
     analysis.pop("tangent", None)
     analysis["second_order"] = bool(args.second_order or analysis.get("second_order", False))
     if kind == "arc_length":
@@ -346,7 +346,7 @@ def main(argv=None) -> int:
     run.add_argument("scene", help=f"a canonical scene ({', '.join(sorted(CANONICAL))}) or a .toml scene file")
     run.add_argument("--elements", type=int, default=None, help="number of elements (canonical scenes)")
     run.add_argument("--steps", type=int, default=None, help="load steps (default 10, or the file's)")
-    run.add_argument("--tangent", choices=["autodiff", "exact", "crf", "symmetric"], default=None, help="default autodiff")
+    run.add_argument("--tangent", choices=["autodiff", "exact", "crf", "symmetric"], default=None, help="default exact")
     run.add_argument("--kinematics", choices=KINEMATICS, default=None,
                      help="default corotational (or the file's); linear: small rotations only")
     run.add_argument("--second-order", action="store_true",

@@ -98,7 +98,7 @@ from .linalg import AbstractLinearSolver, default_solver, to_dense
 from .model import Model
 from .progress import AbstractProgressMeter, NoProgressMeter
 from .statics import RESULTS, SolverError, _converged, _increment_norm, _Outcome
-from .tangents import AbstractTangent, AutodiffTangent
+from .tangents import AbstractTangent, AutodiffTangent, ExactTangent
 
 __all__ = [
     "AbstractMass",
@@ -633,7 +633,7 @@ class HHT(AbstractIntegrator):
     - ``alpha`` in ``[-1/3, 0]`` (default ``-0.1``): ``0`` is the trapezoidal rule (no numerical damping, second
       order); negative values damp high frequencies, still second order. A Python float is compiled in; pass a
       JAX array (``jnp.asarray(-0.05)``) to run several values with one compiled program or to vmap over it.
-    - ``tangent``: stiffness tangent strategy (default :class:`~corojax.AutodiffTangent`).
+    - ``tangent``: stiffness tangent strategy (default :class:`~corojax.ExactTangent`, the exact derivative).
     - ``tol``, ``increment_tol``: Newton converges when ``|r| <= tol * scale`` (``scale`` the largest of the
       inertia, internal and external force norms of the iterate) or the increment is at round-off, AND the
       scaled increment is ``<= increment_tol`` (translations over the model length, rotations in radians). A
@@ -646,7 +646,7 @@ class HHT(AbstractIntegrator):
     """
 
     alpha: float | Array = -0.1
-    tangent: AbstractTangent = AutodiffTangent()
+    tangent: AbstractTangent = ExactTangent()
     tol: float = 1e-10
     increment_tol: float = 1e-8
     max_iterations: int = 12
@@ -1551,6 +1551,6 @@ def modes(model: Model, k: int = 6, *, mass: AbstractMass | None = None, tangent
     if not isinstance(k, int) or not 1 <= k <= n_free:
         raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")
     mass = ConsistentMass() if mass is None else mass
-    tangent = AutodiffTangent() if tangent is None else tangent
+    tangent = ExactTangent() if tangent is None else tangent
     relieve_memory_maps()
     return _modes(model, k, mass, tangent)

@@ -61,7 +61,7 @@ force = [1.0e3, 0.0, 0.0]
 [rigid_velocity]                       # velocity, angular_velocity, center: a rigid initial motion of all nodes
 
 [analysis]                             # what `corojax run FILE` does
-type = "static"                        # static: steps, tangent (autodiff | exact | crf | symmetric), tol, max_iterations,
+type = "static"                        # static: steps, tangent (exact | autodiff | crf | symmetric), tol, max_iterations,
                                        #   max_cutbacks, line_search_steps, second_order (true: Chebyshev correction)
 report = "left[-1]"                    # node whose displacement is summarized (default: the last node)
 kinematics = "corotational"            # or "linear" (small rotations), any type: Scene.build(kinematics=...)

@@ -20,7 +20,7 @@ from .implicit import equilibrium
 from .linalg import AbstractLinearSolver, default_solver
 from .model import Model
 from .progress import AbstractProgressMeter, NoProgressMeter
-from .tangents import AbstractTangent, AutodiffTangent
+from .tangents import AbstractTangent, ExactTangent
 
 __all__ = ["RESULTS", "SolverError", "StaticPath", "StaticResult", "solve_static", "ArcLengthPath", "arc_length"]
 
@@ -433,7 +433,7 @@ def solve_static(
     model: Model,
     steps: int = 10,
     *,
-    tangent: AbstractTangent = AutodiffTangent(),
+    tangent: AbstractTangent = ExactTangent(),
     linear_solver: AbstractLinearSolver | None = None,
     tol: float | None = None,
     increment_tol: float | None = None,
@@ -453,8 +453,9 @@ def solve_static(
       directly follow a failure (the increment that just failed is not retried at once); the solve fails when
       an increment of ``1 / (steps 2^max_cutbacks)``, the smallest allowed, fails (``max_cutbacks`` halvings below
       the nominal increment; the number of halvings on the way is not limited).
-    - ``tangent``: :class:`~corojax.AutodiffTangent` (default: exact, quadratic convergence),
-      :class:`~corojax.CRFTangent` or :class:`~corojax.SymmetricCRFTangent`.
+    - ``tangent``: :class:`~corojax.ExactTangent` (default: the exact derivative, quadratic convergence),
+      :class:`~corojax.AutodiffTangent` (the same matrix by ``jax.jacfwd``), :class:`~corojax.CRFTangent` or
+      :class:`~corojax.SymmetricCRFTangent`.
     - ``linear_solver``: default :func:`corojax.linalg.default_solver` (dense for small, sparse direct above).
       The Newton steps use its ``for_newton()`` variant (for :class:`~corojax.linalg.SparseDirect`: without
       iterative refinement, half the cost; the residual test still decides convergence).
@@ -526,7 +527,7 @@ def solve_static(
     if not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     if not isinstance(tangent, AbstractTangent):
-        raise ValueError(f"tangent must be a corojax tangent strategy (e.g. cj.AutodiffTangent()), got {tangent!r}")
+        raise ValueError(f"tangent must be a corojax tangent strategy (e.g. cj.ExactTangent()), got {tangent!r}")
     validation.check_mechanism(model)
     if linear_solver is None:
         linear_solver = default_solver()
@@ -755,7 +756,7 @@ def arc_length(
     ds,
     max_steps: int = 50,
     *,
-    tangent: AbstractTangent = AutodiffTangent(),
+    tangent: AbstractTangent = ExactTangent(),
     linear_solver: AbstractLinearSolver | None = None,
     tol: float | None = None,
     increment_tol: float | None = None,
@@ -802,7 +803,7 @@ def arc_length(
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     if not isinstance(tangent, AbstractTangent):
-        raise ValueError(f"tangent must be a corojax tangent strategy (e.g. cj.AutodiffTangent()), got {tangent!r}")
+        raise ValueError(f"tangent must be a corojax tangent strategy (e.g. cj.ExactTangent()), got {tangent!r}")
     ds_c = jnp.asarray(ds)
     try:
         ok = bool(ds_c > 0) and bool(jnp.isfinite(ds_c))

@@ -1,8 +1,9 @@
 """Tangent strategies: how the solvers obtain element stiffness matrices.
 
-Passed to the solvers as ``tangent=...``, like diffrax passes solvers. The Newton equilibrium does not depend on
-the choice (the residual is always the element force of eq. 7); only the convergence rate does. Gradients by
-implicit differentiation always use the exact (autodiff) derivative of the residual.
+Passed to the solvers as ``tangent=...``, like diffrax passes solvers (default :class:`ExactTangent`). The Newton
+equilibrium does not depend on the choice (the residual is always the element force of eq. 7); only the
+convergence rate does. Gradients by implicit differentiation always use the exact (autodiff) derivative of the
+residual.
 
 Every strategy has a beam path (``beam``) and a solid path (``solid``, any element of
 :mod:`corojax.elements.tetra` / :mod:`corojax.elements.hexa`): the CRF strategies use Chrono's stiffness-warping
@@ -151,7 +152,9 @@ class ExactTangent(AutodiffTangent):
     (:func:`~corojax.elements.beam.exact_force_and_tangent`: the chain rule through the floating frame's spin
     ``Gamma`` and the local rotations). The same matrix to round-off and so the same Newton iterates, at a fraction
     of the per-element cost (measured: 4.4 against 66 us per element and evaluation of force and tangent, 10,000
-    strained elements; ``benchmarks/tangent_cost.py``). Solids and linear kinematics as :class:`AutodiffTangent`."""
+    strained elements; ``benchmarks/tangent_cost.py``). Solids and linear kinematics as :class:`AutodiffTangent`.
+    The default tangent of :func:`~corojax.solve_static`, :func:`~corojax.arc_length`, :class:`~corojax.HHT`
+    and :func:`~corojax.modes`."""
 
     def beam(self, x, q, ref, section):
         return beam.exact_force_and_tangent(x, q, ref, section)[1]
