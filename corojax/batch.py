@@ -16,6 +16,10 @@ cj.batch.failed(res)                                         # indices of items 
 Every item runs to completion on its own: a failed item (divergence, singular tangent) is reported in its own
 ``status`` entry and does not spoil the others (the batch functions never raise on solver failure).
 
+**Tangent.** In a batch the per-call overhead that hides a single solve's element cost is gone, so the cheaper
+``tangent=cj.CRFTangent()`` wins over the default :class:`~corojax.ExactTangent` despite its extra iterations
+(1,000 ``bend_45`` solves with ``linear_solver=cj.linalg.Banded()``: 0.99 s against 1.78 s, 2026-12-24).
+
 **Devices.** ``devices=`` splits the batch across devices with ``jax.shard_map`` over a one-axis mesh named
 ``"batch"``: each device runs the vmapped solve on its own slice, no communication. On one CPU, make several
 devices with ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` (set before JAX is imported) or
