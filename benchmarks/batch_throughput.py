@@ -9,7 +9,7 @@ Variants: ``scenes.bend_45(n=8, load=P)`` with P spread over 300..600 (the publi
 ``--tangent`` (default ``crf``: ``cj.CRFTangent()``; ``autodiff``, ``symmetric``, ``exact``) and ``--solver`` (default
 ``auto``: the default solver, dense LU for these 48 dofs; ``dense``, ``sparse``, ``banded``: ``cj.linalg.Banded()``,
 the band LU; one or more), the same settings for the loop and the batch. Why CRF by default: the batch amortizes the per-operation cost of the compiled Newton loop, which
-dominates a single solve of 8 elements with the CRF tangent; the exact (``jax.jacfwd``) tangent costs as much per
+dominates a single solve of 8 elements with the CRF tangent; the ``autodiff`` (``jax.jacfwd``) tangent costs as much per
 element in a batch as alone (about 60 us per element and Newton pass, both ways), so its batch gains little
 (measured in ``benchmarks/results/batch_throughput.json``). Times are medians of ``--repeats`` runs after a first
 (compiling) call, whose time is reported apart as ``first_call_s``; ``*_cpu_s`` are the process CPU times of the
