@@ -57,10 +57,8 @@ def solver_options(tangent: str, solver: str) -> dict:
     """The keyword arguments of ``solve_static`` for ``--tangent`` and ``--solver`` (the same for batch and loop)."""
     import corojax as cj  # noqa: PLC0415
 
-    tangents = {"crf": cj.CRFTangent(), "autodiff": cj.AutodiffTangent(), "symmetric": cj.SymmetricCRFTangent(),
-                "exact": cj.ExactTangent()}
     solvers = {"auto": None, "dense": cj.Dense(), "sparse": cj.SparseDirect(), "banded": cj.linalg.Banded()}
-    options = {"tangent": tangents[tangent]}
+    options = {"tangent": cj.tangents.BY_NAME[tangent]}
     if solvers[solver] is not None:
         options["linear_solver"] = solvers[solver]
     return options

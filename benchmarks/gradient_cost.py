@@ -46,7 +46,7 @@ from corojax.linalg import default_solver  # noqa: E402
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from statics_scaling import build  # noqa: E402
 
-TANGENTS = {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent()}
+TANGENTS = cj.tangents.BY_NAME
 
 
 def _timed_compile(fn, *args):

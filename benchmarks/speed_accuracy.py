@@ -60,8 +60,7 @@ import dynamics_accuracy  # noqa: E402
 import solid_convergence  # noqa: E402
 from _common import emit, machine, timed  # noqa: E402
 
-TANGENTS = {"exact": cj.ExactTangent(), "autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(),
-            "symmetric": cj.SymmetricCRFTangent()}
+TANGENTS = cj.tangents.BY_NAME
 DTYPES = {"float64": jnp.float64, "float32": jnp.float32}
 NEWTON = {"plain": {}, "line search": {"line_search_steps": 8}, "second order": {"second_order": True}}
 STATUS_NAMES = ("successful", "newton_failed", "singular_tangent", "nonfinite_residual", "invalid_model",

@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 import corojax as cj  # noqa: E402
 from _common import emit, machine  # noqa: E402
 
-TANGENTS = {"autodiff": cj.AutodiffTangent(), "crf": cj.CRFTangent(), "symmetric": cj.SymmetricCRFTangent()}
+TANGENTS = cj.tangents.BY_NAME
 
 
 def build(n: int, load_scale: float, structure: str = "comb"):

@@ -41,7 +41,7 @@ def main() -> None:
     import corojax as cj  # noqa: PLC0415
     from corojax import assembly  # noqa: PLC0415
 
-    strategies = {"autodiff": cj.AutodiffTangent(), "exact": cj.ExactTangent(), "crf": cj.CRFTangent()}
+    strategies = {name: cj.tangents.BY_NAME[name] for name in ("autodiff", "exact", "crf")}
     model = cj.scenes.bend_45(8).build()
     solution = cj.solve_static(model, steps=4)
     xe, qe = assembly._beam_state(model, solution.x, solution.q)

@@ -29,8 +29,7 @@ __all__ = ["main"]
 def _tangent(name):
     import corojax as cj
 
-    strategies = {"autodiff": cj.AutodiffTangent(), "exact": cj.ExactTangent(), "crf": cj.CRFTangent(),
-                  "symmetric": cj.SymmetricCRFTangent()}
+    strategies = cj.tangents.BY_NAME
     if name not in strategies:  # a scene file's [analysis] tangent (the flag is checked by argparse)
         raise ValueError(f"[analysis] tangent must be one of {', '.join(map(repr, strategies))}, got {name!r}")
     return strategies[name]

@@ -30,7 +30,7 @@ from .elements import beam
 from .elements.solid import AbstractSolid
 from .sections import BeamSection, Material
 
-__all__ = ["AbstractTangent", "CRFTangent", "SymmetricCRFTangent", "AutodiffTangent", "ExactTangent"]
+__all__ = ["AbstractTangent", "CRFTangent", "SymmetricCRFTangent", "AutodiffTangent", "ExactTangent", "BY_NAME"]
 
 
 class AbstractTangent(eqx.Module):
@@ -161,3 +161,12 @@ class ExactTangent(AutodiffTangent):
 
     def beam_force_and_tangent(self, x, q, ref, section):
         return beam.exact_force_and_tangent(x, q, ref, section)
+
+
+BY_NAME: dict[str, AbstractTangent] = {
+    "exact": ExactTangent(),
+    "autodiff": AutodiffTangent(),
+    "crf": CRFTangent(),
+    "symmetric": SymmetricCRFTangent(),
+}
+"""The built-in strategies by the names of ``corojax run --tangent`` and a scene file's ``[analysis] tangent``."""
