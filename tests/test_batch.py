@@ -136,6 +136,7 @@ print(len(jax.devices()), len(jax.local_devices()), *tip)
 """
 
 
+@pytest.mark.slow
 def test_batch_split_across_two_local_processes():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

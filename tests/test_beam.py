@@ -470,7 +470,12 @@ def solve_cantilever_end_moment(n_el, moment_fraction, tangent, steps=8, length=
     return x, q, history
 
 
-@pytest.mark.parametrize("tangent", [cj.AutodiffTangent(), cj.CRFTangent(), cj.SymmetricCRFTangent()], ids=type)
+@pytest.mark.parametrize(
+    "tangent",
+    # the autodiff variant equals the default ExactTangent to round-off (tests above); slow since 2026-12-24 (CI time)
+    [pytest.param(cj.AutodiffTangent(), marks=pytest.mark.slow), cj.CRFTangent(), cj.SymmetricCRFTangent()],
+    ids=type,
+)
 def test_cantilever_rolls_up_into_full_circle(tangent):
     n_el, L = 10, 1.0
     x, q, history = solve_cantilever_end_moment(n_el, 1.0, tangent, steps=8, length=L)

@@ -228,6 +228,7 @@ def test_second_order_flag_and_its_misuse(capsys, monkeypatch):
     assert "--second-order applies to static and arc-length analyses" in err and err.count("\n") == 1, err
 
 
+@pytest.mark.slow
 def test_second_order_flag_reaches_arc_length(tmp_path, capsys, monkeypatch):
     """An arc-length scene file: `--second-order` (or the file's `second_order`) reaches arc_length and its JSON
     summary (one plain step of the 45-degree bend is run)."""

@@ -151,6 +151,7 @@ def frame_compliance(widths, force=None):
     return jnp.sum(model.force * (res.x - model.x0))
 
 
+@pytest.mark.slow
 def test_frame_compliance_gradients_with_crf_newton():
     """Reverse mode w.r.t. every element width (traced Scene inputs) and w.r.t. the leaf ``model.force`` of the
     built model vs central differences. Newton uses the approximate CRF tangent; the adjoint the exact one."""

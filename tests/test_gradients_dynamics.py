@@ -4,7 +4,8 @@ checkpointed fixed-step march (implicit step derivatives), both against central 
 Two compiled programs serve every check: ``jit(vmap(value_and_grad))`` of the misfit (reverse mode, evaluated on
 the parameters and their central-difference neighbours in one batch) and ``jit(jacfwd)`` of (misfit, final
 energy) (forward mode). Fixed steps and a tight Newton tolerance make the discrete trajectory a smooth function of
-the parameters, so central differences resolve its derivative."""
+the parameters, so central differences resolve its derivative. Newton runs with the hand CRF tangent (cheaper to
+compile than the default); the implicit step derivatives use the exact tangent whichever Newton used."""
 
 import jax
 import jax.numpy as jnp
@@ -35,7 +36,7 @@ MEASURED = np.array([[0.95, 0.0, -0.3]]) + np.linspace(0.0, 0.1, int(round(T_END
 
 
 def trajectory(theta, adjoint):
-    hht = cj.HHT(alpha=-0.1, adjoint=adjoint, **TOL)
+    hht = cj.HHT(alpha=-0.1, adjoint=adjoint, tangent=cj.CRFTangent(), **TOL)
     model = pendulum(theta[0], theta[1], theta[2])
     damping = cj.RayleighDamping(mass=theta[3])
     return cj.simulate(model, T_END, DT, integrator=hht, save_every=SAVE_EVERY, mass=cj.LumpedMass(), damping=damping)

@@ -16,6 +16,9 @@ from corojax import rotations as rot
 from corojax.elements import beam
 
 SETTINGS = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+# the two tests that compile and run a program per example: 100 examples (2026-12-24, CI time; the first 100 of the
+# same derandomized sequence)
+SETTINGS_100 = settings(SETTINGS, max_examples=100)
 
 
 def _floats(lo, hi):
@@ -56,7 +59,7 @@ def _element_everything(direction, length, up, R_vec, t, dx, dphi, E):
     return f, K_hand, K_ad, gE, gx, g_force
 
 
-@SETTINGS
+@SETTINGS_100
 @given(
     direction=_vec(-1, 1).filter(lambda v: np.linalg.norm(v) > 0.1),
     length=_floats(1e-3, 1e3),
@@ -112,7 +115,7 @@ def valid_scenes(draw):
     return points, up, E, width, height, force, moment
 
 
-@SETTINGS
+@SETTINGS_100
 @given(valid_scenes())
 def test_random_valid_scenes_build_and_solve(args):
     points, up, E, width, height, force, moment = args

@@ -102,6 +102,7 @@ def test_jit_of_build_and_solve_compiles_once():
     np.testing.assert_allclose(float(b) / float(a), 2.0 * 8.0, rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_vmap_over_section_constants_matches_loop():
     def tip(E):
         sc = scenes.cantilever_tip_load(2, section=cj.BeamSection.rectangle(E=E, nu=0.3, width=1.0, height=1.0), load=10.0)
