@@ -31,31 +31,19 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
-# The longest files (mostly compile time) first, longest total first (per-file sums of the test durations of a
-# full run, 2026-12-24): under `-n 2 --dist loadfile` the files go to the workers in this order
-# (`--no-loadscope-reorder` in pyproject.toml; xdist's default order, most tests per file first, started the long
-# few-test files such as test_gradients_dynamics.py last, so one worker could run them alone at the end).
+# The longest files (mostly compile time) first. NOTE: under `-n 2 --dist loadfile` xdist re-sorts files by their
+# number of tests unless `--no-loadscope-reorder` is given, so this order only holds for runs without xdist.
 _LONG_FIRST = (
-    "test_statics.py",
-    "test_gradients_dynamics.py",
     "test_dynamics_hht.py",
-    "test_batch.py",
-    "test_dynamics_midpoint.py",
-    "test_beam.py",
     "test_diffrax.py",
-    "test_solid_scene.py",
-    "test_dynamics.py",
-    "test_cli.py",
-    "test_gradients.py",
-    "test_extremes.py",
-    "test_linear_kinematics.py",
-    "test_validation.py",
-    "test_compilation.py",
-    "test_float32.py",
-    "test_solid_dynamics.py",
+    "test_dynamics_midpoint.py",
     "test_notebooks.py",
-    "test_linalg_banded.py",
-    "test_progress.py",
+    "test_solid_scene.py",
+    "test_gradients.py",
+    "test_batch.py",
+    "test_dynamics.py",
+    "test_validation.py",
+    "test_float32.py",
     "test_properties.py",
 )
 
