@@ -235,8 +235,8 @@ def _run_file(args) -> int:
             int(analysis.get("save_every", 1)), _meter(args),
         )
         return _dynamic_report(label, model, traj, settings, tip, seconds, args)
-    tangent = args.tangent or analysis.pop("tangent", "exact")
-    analysis.pop("tangent", None)
+    file_tangent = analysis.pop("tangent", "exact")
+    tangent = args.tangent or file_tangent
     analysis["second_order"] = bool(args.second_order or analysis.get("second_order", False))
     if kind == "arc_length":
         path, seconds = _timed(lambda: cj.arc_length(model, tangent=_tangent(tangent), throw=False, **analysis))
@@ -338,6 +338,7 @@ def main(argv=None) -> int:
     from corojax.elements.beam import FRAME_HINTS
     from corojax.model import KINEMATICS
     from corojax.scenes import CANONICAL, DYNAMIC
+    from corojax.tangents import BY_NAME
 
     parser = argparse.ArgumentParser(prog="corojax", description="Differentiable co-rotational FE in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -345,7 +346,7 @@ def main(argv=None) -> int:
     run.add_argument("scene", help=f"a canonical scene ({', '.join(sorted(CANONICAL))}) or a .toml scene file")
     run.add_argument("--elements", type=int, default=None, help="number of elements (canonical scenes)")
     run.add_argument("--steps", type=int, default=None, help="load steps (default 10, or the file's)")
-    run.add_argument("--tangent", choices=["autodiff", "exact", "crf", "symmetric"], default=None, help="default exact")
+    run.add_argument("--tangent", choices=list(BY_NAME), default=None, help="default exact")
     run.add_argument("--kinematics", choices=KINEMATICS, default=None,
                      help="default corotational (or the file's); linear: small rotations only")
     run.add_argument("--second-order", action="store_true",

@@ -16,8 +16,8 @@ from corojax import rotations as rot
 from corojax.elements import beam
 
 SETTINGS = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
-# the two tests that compile and run a program per example: 100 examples (2026-12-24, CI time; the first 100 of the
-# same derandomized sequence)
+# the two slowest tests (a static solve, or the element's compiled forces and derivatives, per example): 100
+# examples (2026-12-24, CI time)
 SETTINGS_100 = settings(SETTINGS, max_examples=100)
 
 
