@@ -8,6 +8,8 @@ report ``RESULTS.invalid_model`` instead.
 
 from __future__ import annotations
 
+import hashlib
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -258,10 +260,27 @@ def unconstrained_motions(
     return messages
 
 
+# digest of check_mechanism's inputs -> its messages, oldest first (repeated solves of one model skip the check)
+_MECHANISM_CACHE: dict[bytes, list[str]] = {}
+_MECHANISM_CACHE_SIZE = 64
+
+
+def _digest(arrays) -> bytes:
+    """A 16-byte digest of the dtypes, shapes and contents of ``arrays`` (NumPy, in order)."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape};".encode())
+        h.update(a.data)
+    return h.digest()
+
+
 def check_mechanism(model) -> None:
     """Raise when the supports of ``model`` leave a rigid-body motion free (singular static tangent).
 
-    Skipped when the reference positions are traced; the solve then reports ``RESULTS.singular_tangent``."""
+    Skipped when the reference positions are traced; the solve then reports ``RESULTS.singular_tangent``. The
+    answer is kept per content of the inputs (positions, quaternions, connectivity, fixed dofs): about 0.7 ms of
+    NumPy for a model of 8 beams, paid once rather than on every solve of the same model."""
     x, q = concrete(model.x0), concrete(model.q0)
     if x is None or q is None:
         return
@@ -272,7 +291,14 @@ def check_mechanism(model) -> None:
     if model.ties is not None:
         groups.append(model.ties.nodes.array)
     rotational = None if model.dofs.point is None else ~model.dofs.point.array
-    free = unconstrained_motions(x.astype(np.float64), q.astype(np.float64), groups, fixed.reshape(-1, 6), rotational)
+    key = _digest([x, q, fixed, np.ones(0, bool) if rotational is None else rotational, *groups])
+    free = _MECHANISM_CACHE.pop(key, None)
+    if free is None:
+        free = unconstrained_motions(x.astype(np.float64), q.astype(np.float64), groups, fixed.reshape(-1, 6),
+                                     rotational)
+    _MECHANISM_CACHE[key] = free  # most recent last
+    while len(_MECHANISM_CACHE) > _MECHANISM_CACHE_SIZE:
+        del _MECHANISM_CACHE[next(iter(_MECHANISM_CACHE))]
     if free:
         raise ValueError(
             "the structure is a mechanism for a static solve: "

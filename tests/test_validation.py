@@ -163,6 +163,32 @@ def test_loose_part_is_a_mechanism_and_supported_frame_is_not():
     validation.check_mechanism(model)
 
 
+def test_mechanism_answer_is_kept_per_input_content():
+    """The check's answer is kept by the content of its inputs: a repeated check of a mechanism raises again with
+    the same message, a model with other supports but the same nodes gets its own answer, and the store stays
+    bounded."""
+    free = cj.Scene()
+    free.add_beam_line([0, 0, 0], [1.0, 0, 0], n=2, section=SEC)
+    free.fix(0, "x y z")
+    mechanism = free.build()
+    messages = []
+    for _ in range(2):
+        with pytest.raises(ValueError, match="mechanism") as err:
+            validation.check_mechanism(mechanism)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    free.fix(0, "rx ry rz")  # the same nodes, now clamped: no longer a mechanism
+    validation.check_mechanism(free.build())
+    for k in range(validation._MECHANISM_CACHE_SIZE + 5):
+        sc = cj.Scene()
+        sc.add_beam_line([0, 0, 0], [1.0 + k, 0, 0], n=2, section=SEC)
+        sc.fix(0, "all")
+        validation.check_mechanism(sc.build())
+    assert len(validation._MECHANISM_CACHE) == validation._MECHANISM_CACHE_SIZE
+    with pytest.raises(ValueError, match="mechanism"):  # evicted long ago: computed again, same answer
+        validation.check_mechanism(mechanism)
+
+
 def test_rotated_node_frames_enter_the_rotation_dofs():
     """The rotation dofs are increments in the node frame: a node frame turned 90 degrees about z makes its local
     rx the world y rotation."""
