@@ -38,16 +38,26 @@ def emit(report: dict, out: str | None = None, indent: int = 2) -> str:
     return text
 
 
-def timed(call, repeats: int):
-    """``call()`` once (compiling where new), then ``repeats`` times: (first result, first call s, median s)."""
+def timed_runs(call, repeats: int):
+    """``call()`` once (compiling where new), then ``repeats`` times: (first result, first call s, median wall s,
+    median process CPU s over all threads; the first call's values where ``repeats`` is 0). The one timer of the
+    benchmark scripts."""
     import jax  # noqa: PLC0415
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = jax.block_until_ready(call())
-    first = time.perf_counter() - t0
-    runs = []
+    first, first_cpu = time.perf_counter() - t0, time.process_time() - c0
+    runs, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         jax.block_until_ready(call())
         runs.append(time.perf_counter() - t0)
-    return out, first, statistics.median(runs) if runs else first
+        cpu.append(time.process_time() - c0)
+    if not runs:
+        return out, first, first, first_cpu
+    return out, first, statistics.median(runs), statistics.median(cpu)
+
+
+def timed(call, repeats: int):
+    """:func:`timed_runs` without the CPU time: (first result, first call s, median wall s)."""
+    return timed_runs(call, repeats)[:3]

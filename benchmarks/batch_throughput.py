@@ -30,15 +30,13 @@ import argparse
 import json
 import os
 import socket
-import statistics
 import subprocess
 import sys
-import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # this checkout's corojax
 
-from _common import emit, machine  # noqa: E402
+from _common import emit, machine, timed_runs  # noqa: E402
 
 
 def loads(size: int):
@@ -66,18 +64,7 @@ def solver_options(tangent: str, solver: str) -> dict:
 
 def timed(fn, repeats: int) -> tuple[float, float, float]:
     """First call's wall time, then the median wall time and the median process CPU time of ``repeats`` calls."""
-    import jax  # noqa: PLC0415
-
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - t0
-    runs, cpu = [], []
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        jax.block_until_ready(fn())
-        runs.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    return first, statistics.median(runs), statistics.median(cpu)
+    return timed_runs(fn, repeats)[1:]
 
 
 def batch_vs_loop(sizes, repeats: int, steps: int, tangent: str, solver: str, chunk_size) -> list[dict]:

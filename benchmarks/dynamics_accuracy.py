@@ -22,8 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
-import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -32,7 +30,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import corojax as cj  # noqa: E402
-from _common import emit, machine  # noqa: E402
+from _common import emit, machine, timed as _timed  # noqa: E402
 
 
 def _diffrax(solver, rtol: float, atol_factor: float) -> cj.Diffrax:
@@ -42,18 +40,11 @@ def _diffrax(solver, rtol: float, atol_factor: float) -> cj.Diffrax:
 
 
 def timed(model, t_end, dt, save_every, integrator, repeats, mass=None):
-    t0 = time.perf_counter()
-    traj = cj.simulate(model, t_end, dt, integrator=integrator, save_every=save_every, mass=mass, throw=False)
-    traj.x.block_until_ready()
-    first = time.perf_counter() - t0
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        again = cj.simulate(model, t_end, dt, integrator=integrator, save_every=save_every, mass=mass, throw=False)
-        again.x.block_until_ready()
-        times.append(time.perf_counter() - t0)
-    run = statistics.median(times) if times else first
-    return traj, first, run
+    """``cj.simulate`` (``throw=False``) timed by ``_common.timed``: (trajectory, first call s, median s)."""
+    return _timed(
+        lambda: cj.simulate(model, t_end, dt, integrator=integrator, save_every=save_every, mass=mass, throw=False),
+        repeats,
+    )
 
 
 def row(name, setting, traj, first, run, ref, scale, length, repeats, fixed_steps=None):
