@@ -80,6 +80,11 @@ def test_element_inertia_matches_lagrange_and_power_balance():
     assert worst_power < 1e-11
 
 
+def _transported(ref):
+    """``ref`` with the transported torsion hint."""
+    return beam.BeamReference(ref.length, ref.q_offset, frame_hint="transported_y")
+
+
 def _rolled_states(rng):
     """Unstrained states turned by -+angle per node about the frame's e3 (a roll-up: 0.6, 0.8, 0.9 pi, where the
     transported torsion hint blends in the transported y axes) with a twist of 0.3, and its frame hint."""
@@ -88,7 +93,7 @@ def _rolled_states(rng):
         R = beam.floating_frame(x, q, ref)[0]
         spin = [-(angle * R[:, 2] + 0.15 * R[:, 0]), angle * R[:, 2] + 0.15 * R[:, 0]]
         q = jnp.stack([rot.quat_mul(rot.quat_exp(spin[n]), q[n]) for n in range(2)])
-        yield x, q, beam.BeamReference(ref.length, ref.q_offset, frame_hint="transported_y")
+        yield x, q, _transported(ref)
 
 
 def test_frame_spin_jacobian_matches_autodiff():
@@ -100,7 +105,7 @@ def test_frame_spin_jacobian_matches_autodiff():
     states = []
     for strain in (0.0, 1e-2, 0.3):
         x, q, *_, ref = random_dynamic_state(rng, strain)
-        states += [(x, q, ref), (x, q, beam.BeamReference(ref.length, ref.q_offset, frame_hint="transported_y"))]
+        states += [(x, q, ref), (x, q, _transported(ref))]
     rolled = list(_rolled_states(rng))
     for x, q, ref in rolled:
         carried_y = jax.vmap(rot.quat_to_matrix)(jax.vmap(rot.quat_mul)(q, ref.q_offset))[:, :, 1]
