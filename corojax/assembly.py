@@ -230,7 +230,7 @@ def node_mass(model: Model) -> Float[Array, " nodes"]:
     m = model.point_mass
     if model.beams is not None:
         sec = model.beams.section
-        half = 0.5 * sec.density * sec.A * model.beams.reference.length
+        half = 0.5 * sec.mass_per_length * model.beams.reference.length
         conn = model.beams.nodes.array
         m = m.at[conn[:, 0]].add(half).at[conn[:, 1]].add(half)
     return m

@@ -26,7 +26,7 @@ from .sections import BeamSection, Material
 
 __all__ = ["Scene"]
 
-_SECTION_FIELDS = ("E", "G", "A", "Iy", "Iz", "J", "density")
+_SECTION_FIELDS = ("E", "G", "A", "Iy", "Iz", "J", "density", "rho_A", "rho_Ix", "rho_Iy", "rho_Iz")
 _MATERIAL_FIELDS = ("E", "nu", "density")
 SOLID_TYPES: tuple[type[AbstractSolid], ...] = (Tetra4, Tetra10, Hexa8, Hexa20)
 """Solid element types, in the order of ``Model.solids``."""

@@ -11,8 +11,9 @@ nu = 0.3
 width = 0.2
 height = 0.3
 density = 7850.0
-[sections.raw]                         # ... or the raw constants E G A Iy Iz J (density optional)
-E = 1.0e7
+[sections.raw]                         # ... or the raw constants E G A Iy Iz J (density optional); any
+E = 1.0e7                              # section may add rho_A rho_Ix rho_Iy rho_Iz (mass and rotary inertias
+                                       # per length, instead of density times the geometry)
 G = 5.0e6
 A = 1.0
 Iy = 0.08
@@ -127,6 +128,7 @@ _SHAPES = {
     "tube": ({"E", "nu", "outer_radius", "thickness"}, BeamSection.tube),
 }
 _RAW = ("E", "G", "A", "Iy", "Iz", "J")
+_INERTIA = ("rho_A", "rho_Ix", "rho_Iy", "rho_Iz")  # optional, any section: BeamSection.with_inertia
 _MATERIAL = ("E", "nu", "density")
 
 
@@ -155,14 +157,17 @@ def _section(name: str, table: Any) -> BeamSection:
     if not isinstance(table, dict):
         raise ValueError(f"{where} must be a table")
     shape = table.get("shape")
+    optional = {"density", *_INERTIA}
+    inertia = {k: float(table[k]) for k in _INERTIA if k in table}
     if shape is None:
-        _check_keys(table, where, set(_RAW), {"density"})
-        return BeamSection(**{k: float(table[k]) for k in (*_RAW, "density") if k in table})
+        _check_keys(table, where, set(_RAW), optional)
+        return BeamSection(**{k: float(table[k]) for k in (*_RAW, "density") if k in table}, **inertia)
     if shape not in _SHAPES:
         raise ValueError(f"{where}: unknown shape {shape!r}; use one of {', '.join(_SHAPES)} or the raw constants")
     keys, make = _SHAPES[shape]
-    _check_keys(table, where, keys | {"shape"}, {"density"})
-    return make(**{k: float(v) for k, v in table.items() if k != "shape"})
+    _check_keys(table, where, keys | {"shape"}, optional)
+    section = make(**{k: float(v) for k, v in table.items() if k != "shape" and k not in _INERTIA})
+    return section.with_inertia(**inertia) if inertia else section
 
 
 def _material(name: str, table: Any):
@@ -501,10 +506,12 @@ def dumps(scene, analysis: dict | None = None) -> str:
     blocks = [(conn, _index_of(sections, sec), up) for conn, sec, up in scene._beam_blocks]
     for k, sec in enumerate(sections):
         lines += ["", f"[sections.s{k}]"]
-        for field in (*_RAW, "density"):
+        for field in (*_RAW, "density", *_INERTIA):
             value = _concrete(getattr(sec, field), f"section constant {field}")
             if value.ndim:
                 raise ValueError("to_toml: per-element section arrays are not supported in scene files; use one section per block")
+            if field in _INERTIA and np.isnan(value):
+                continue  # unset: from density
             lines.append(f"{field} = {_value(float(value))}")
     materials: list = []
     solids = []

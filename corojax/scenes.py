@@ -25,6 +25,8 @@ __all__ = [
     "cantilever_free_vibration",
     "CANTILEVER_BETA_L",
     "flexible_pendulum",
+    "right_angle_cantilever",
+    "right_angle_cantilever_load",
     "solid_cantilever",
     "timoshenko_tip_deflection",
     "CANONICAL",
@@ -201,6 +203,37 @@ def flexible_pendulum(
     sc.fix(ids[0], "x y z rx rz")
     sc.add_gravity((0.0, 0.0, -gravity))
     return sc
+
+
+def right_angle_cantilever(n: int = 10, *, length=10.0) -> Scene:
+    """Simo and Vu-Quoc's right-angle cantilever (1988), a classical large-rotation dynamics benchmark: two
+    members of ``length`` 10 (``n`` elements each), clamped at the origin, the first along y to the elbow
+    ``(0, L, 0)``, the second along -x to the free tip ``(-L, L, 0)``; a unit out-of-plane force (+z) at the elbow,
+    to be scaled in time by :func:`right_angle_cantilever_load` (``cj.simulate(..., load=...)``), after which the
+    frame flies free (undamped, no gravity).
+
+    Section: ``EA = 1e6``, ``EI = GJ = 1e3`` (``GA = 1e6`` of the original is not used: Euler-Bernoulli beams),
+    ``rho A = 1``, ``rho I = diag(20, 10, 10)``, the inertia given apart from the stiffness geometry
+    (:meth:`BeamSection.with_inertia`). The original integrates to ``t = 30`` with ``dt = 0.25``. Measured here
+    (10 elements per member): HHT ``alpha = 0`` (the trapezoidal rule, not unconditionally stable on nonlinear
+    rods) with ``dt = 0.25`` fails near ``t = 26``; ``alpha = -0.05`` runs through; ``alpha = 0`` with ``dt =
+    0.05`` keeps the energy after the pulse (``tests/test_dynamics_hht.py``).
+    """
+    sec = BeamSection(E=1e6, G=5e5, A=1.0, Iy=1e-3, Iz=1e-3, J=2e-3).with_inertia(
+        rho_A=1.0, rho_Ix=20.0, rho_Iy=10.0, rho_Iz=10.0
+    )
+    sc = Scene()
+    first = sc.add_beam_line([0.0, 0.0, 0.0], [0.0, length, 0.0], n=n, section=sec, up=(1.0, 0.0, 0.0))
+    sc.add_beam_line(first[-1], [-length, length, 0.0], n=n, section=sec, up=(0.0, 1.0, 0.0))
+    sc.fix(first[0], "all")
+    sc.add_load(first[-1], force=(0.0, 0.0, 1.0))
+    return sc
+
+
+def right_angle_cantilever_load(t):
+    """The elbow force of :func:`right_angle_cantilever` at time ``t``: a triangle pulse ``50 t`` up to ``t = 1``,
+    ``50 (2 - t)`` down to ``t = 2``, zero after (traceable)."""
+    return jnp.where(t < 1.0, 50.0 * t, jnp.where(t < 2.0, 50.0 * (2.0 - t), 0.0))
 
 
 CANONICAL = {

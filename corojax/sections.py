@@ -11,6 +11,9 @@ Units are whatever consistent system the user chooses (e.g. N, m, kg).
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
@@ -25,6 +28,11 @@ def _as_float(v: ArrayLike) -> Array:
     if not jnp.issubdtype(v.dtype, jnp.floating):
         v = v.astype(jnp.result_type(float))
     return v
+
+
+def _given_or(value: Array, default: Array) -> Array:
+    """``value`` where it is not NaN, else ``default`` (an unset inertia constant)."""
+    return jnp.where(jnp.isnan(value), default, value)
 
 
 def rectangle_torsion_constant(a: ArrayLike, b: ArrayLike, terms: int = 50) -> Array:
@@ -54,6 +62,15 @@ class BeamSection(eqx.Module):
     - ``Iy``, ``Iz``: second moments of area about local y and z [length^4].
     - ``J``: St-Venant torsion constant [length^4].
     - ``density``: mass density [mass/length^3] (0 is allowed for statics).
+    - ``rho_A``: mass per length [mass/length]; NaN (default): ``density A``.
+    - ``rho_Ix``, ``rho_Iy``, ``rho_Iz``: mass moments of inertia per length about local x, y, z
+      [mass length]; NaN (default): ``density (Iy + Iz)``, ``density Iy``, ``density Iz``.
+
+    The four ``rho_*`` constants decouple the inertia from the stiffness geometry (a beam whose section carries
+    non-structural mass, or the classical dynamic benchmarks such as Simo and Vu-Quoc's, which give ``EA``, ``EI``
+    and ``rho A``, ``rho I`` independently; Chrono's ``ChBeamSectionEulerAdvancedGeneric`` / ``Rayleigh``
+    sections); set them with :meth:`with_inertia`. The mass, the weight and the kinetic energy read them through
+    :attr:`mass_per_length` and :attr:`rotary_inertia`. Given values must be finite and >= 0.
     """
 
     E: Float[Array, "*batch"] = eqx.field(converter=_as_float)
@@ -63,6 +80,31 @@ class BeamSection(eqx.Module):
     Iz: Float[Array, "*batch"] = eqx.field(converter=_as_float)
     J: Float[Array, "*batch"] = eqx.field(converter=_as_float)
     density: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=0.0)
+    rho_A: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
+    rho_Ix: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
+    rho_Iy: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
+    rho_Iz: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
+
+    @property
+    def mass_per_length(self) -> Float[Array, "*batch"]:
+        """``rho_A`` where given, else ``density A`` [mass/length]."""
+        return _given_or(self.rho_A, self.density * self.A)
+
+    @property
+    def rotary_inertia(self) -> tuple[Float[Array, "*batch"], Float[Array, "*batch"], Float[Array, "*batch"]]:
+        """Mass moments of inertia per length about local x, y, z [mass length]: ``rho_Ix``, ``rho_Iy``, ``rho_Iz``
+        where given, else ``density (Iy + Iz)``, ``density Iy``, ``density Iz``."""
+        rho = self.density
+        return (
+            _given_or(self.rho_Ix, rho * (self.Iy + self.Iz)),
+            _given_or(self.rho_Iy, rho * self.Iy),
+            _given_or(self.rho_Iz, rho * self.Iz),
+        )
+
+    def with_inertia(self, rho_A=math.nan, rho_Ix=math.nan, rho_Iy=math.nan, rho_Iz=math.nan) -> "BeamSection":
+        """This section with the given mass per length and rotary inertias per length (NaN, the default of each:
+        from ``density`` and the geometry); the stiffness is unchanged."""
+        return dataclasses.replace(self, rho_A=rho_A, rho_Ix=rho_Ix, rho_Iy=rho_Iy, rho_Iz=rho_Iz)
 
     @property
     def EA(self):

@@ -120,13 +120,21 @@ def check_coincident_nodes(x: np.ndarray, used: np.ndarray) -> None:
         )
 
 
+# section constants that may be zero (statics, massless members), and those NaN leaves unset (BeamSection.rho_*)
+_SECTION_NON_NEGATIVE = ("density", "rho_A", "rho_Ix", "rho_Iy", "rho_Iz")
+_SECTION_UNSET_BY_NAN = ("rho_A", "rho_Ix", "rho_Iy", "rho_Iz")
+
+
 def check_section_constant(name: str, value: np.ndarray, where: str) -> None:
-    """``value`` of section constant ``name`` must be finite and > 0 (``density`` >= 0: zero is allowed for
-    statics and for massless members)."""
-    bad = not np.isfinite(value) or (value < 0 if name == "density" else value <= 0)
+    """``value`` of section constant ``name`` must be finite and > 0 (``density`` and the ``rho_*`` inertia
+    constants >= 0: zero is allowed for statics and for massless members; a ``rho_*`` may be NaN: unset)."""
+    if name in _SECTION_UNSET_BY_NAN and np.isnan(value):
+        return
+    bad = not np.isfinite(value) or (value < 0 if name in _SECTION_NON_NEGATIVE else value <= 0)
     if bad:
-        need = "finite and >= 0" if name == "density" else "finite and > 0"
-        raise ValueError(f"{where}: section constant {name} = {value} must be {need}")
+        need = "finite and >= 0" if name in _SECTION_NON_NEGATIVE else "finite and > 0"
+        unset = " (or NaN: from density)" if name in _SECTION_UNSET_BY_NAN else ""
+        raise ValueError(f"{where}: section constant {name} = {value} must be {need}{unset}")
 
 
 def check_precision(inputs, dtype) -> None:
@@ -314,7 +322,7 @@ def check_mechanism(model) -> None:
 def invalid_values(model, dynamics: bool = False) -> Bool[Array, ""]:
     """True when the model holds values that ``Scene.build`` would have refused (for values that were traced):
     non-finite coordinates, quaternions or loads, non-unit quaternions, non-positive section constants or
-    a negative density, a zero beam length, solid materials out of range, non-positive tie stiffnesses; with
+    a negative density or ``rho_*`` inertia constant, a zero beam length, solid materials out of range, non-positive tie stiffnesses; with
     ``dynamics``, also non-finite initial velocities and negative or non-finite point masses. Evaluated inside
     compiled code."""
     leaves = [model.x0, model.q0, model.force, model.moment, model.gravity]
@@ -333,6 +341,9 @@ def invalid_values(model, dynamics: bool = False) -> Bool[Array, ""]:
             v = getattr(sec, name)
             bad = bad | ~jnp.all(jnp.isfinite(v) & (v > 0))
         bad = bad | ~jnp.all(jnp.isfinite(sec.density) & (sec.density >= 0))
+        for name in _SECTION_UNSET_BY_NAN:
+            v = getattr(sec, name)
+            bad = bad | ~jnp.all(jnp.isnan(v) | (jnp.isfinite(v) & (v >= 0)))
         bad = bad | ~jnp.all(model.beams.reference.length > 0)
     for g in model.solids:
         m = g.material

@@ -168,3 +168,34 @@ def test_prescribed_hub_spin_up_stretches_the_beam():
     assert abs(stretch / exact - 1) < 0.05
     assert lag < 2e-2
     assert np.allclose(np.asarray(traj.x[:, 0]), 0.0)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Simo and Vu-Quoc's right-angle cantilever: a classical benchmark whose inertia is given apart from the geometry
+
+
+def test_right_angle_cantilever_converges_in_dt_and_keeps_its_energy():
+    """HHT alpha = 0 over t in [0, 15] at dt = 0.05 and 0.025 (one compiled program): the out-of-plane elbow and
+    tip displacements agree to 1 % of their range at the saved times, and after the load pulse (t >= 2) the total
+    energy stays within 1e-3 of the work the pulse did (measured: a drift ~4x smaller at the smaller step)."""
+    model = cj.scenes.right_angle_cantilever(n=10).build()
+    elbow, tip = 10, 20  # node ids: the first member's nodes are 0..10, the second's 10..20 (simulate raises on failure)
+    runs = {}
+    for dt in (0.05, 0.025):
+        runs[dt] = cj.simulate(model, 15.0, dt, integrator=cj.HHT(alpha=jnp.asarray(0.0)),
+                               load=cj.scenes.right_angle_cantilever_load, save_every=int(round(0.25 / dt)))
+    z = {dt: np.asarray(r.x[:, [elbow, tip], 2]) for dt, r in runs.items()}
+    span = np.ptp(z[0.025], axis=0)
+    worst = np.abs(z[0.05] - z[0.025]).max(axis=0) / span
+    t = np.asarray(runs[0.025].t)
+    drifts = {}
+    for dt, r in runs.items():
+        E = np.asarray(r.energy)
+        after = t >= 2.0
+        work = -float(np.asarray(r.energies["external"])[after][0])
+        drifts[dt] = np.abs(E[after] - E[after][0]).max() / work
+    print(f"\nright-angle cantilever: elbow z in [{z[0.025][:, 0].min():.3f}, {z[0.025][:, 0].max():.3f}], tip z in "
+          f"[{z[0.025][:, 1].min():.3f}, {z[0.025][:, 1].max():.3f}] (t <= 15); dt 0.05 vs 0.025: {worst} of the "
+          f"ranges; energy drift after the pulse / its work: {drifts}")
+    assert np.all(worst < 1e-2)
+    assert drifts[0.025] < 1e-3 and drifts[0.025] < drifts[0.05]

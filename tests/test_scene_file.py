@@ -33,11 +33,15 @@ def test_round_trip_is_exact(tmp_path):
     scene.fix(9, "y rz")
     scene.add_node([1.0, 2.0, 3.0], q=[np.cos(0.3), np.sin(0.3), 0.0, 0.0])
     scene.add_beam(29, 30, section=cj.BeamSection.circle(E=1e9, nu=0.25, radius=0.05, density=100.0), up=(0.0, 1.0, 0.0))
+    scene.add_node([2.0, 2.0, 3.0])  # a section whose inertia is given apart from density (two of the four)
+    scene.add_beam(30, 31, section=cj.BeamSection.circle(E=1e9, nu=0.25, radius=0.05).with_inertia(rho_A=3.0, rho_Ix=0.5))
     path = tmp_path / "frame.toml"
     scene.to_toml(path)
     again = cj.Scene.from_toml(path)
     assert again.analysis == scene.analysis
     _same_models(again.build(), scene.build())
+    text = path.read_text()
+    assert "rho_A = 3.0" in text and "rho_Ix = 0.5" in text and "rho_Iy" not in text  # unset ones are not written
     assert not list(tmp_path.glob("*.tmp*"))  # written atomically: no temporary file left
 
 
@@ -150,6 +154,7 @@ def _read_and_build(text):
         ("[[supports]]\nnode = 3\n", "unknown node id 3"),
         ("[sections.a]\nshape = 'hexagon'\nE = 1.0\n", "unknown shape 'hexagon'"),
         ("[sections.a]\nshape = 'circle'\nE = 1.0\nnu = 0.3\n", "missing key(s) radius"),
+        ("[sections.a]\nshape = 'circle'\nE = 1.0\nnu = 0.3\nradius = 0.1\nrho_B = 1.0\n", "unknown key(s) rho_B"),
         ("title = 'x'\nmesh = 3\n", "unknown top-level key(s) mesh"),
         ("[analysis]\ntype = 'modal'\n", "type must be one of static, arc_length, dynamic"),
         ("[analysis]\ntype = 'dynamic'\ndt = 0.1\n", "missing key(s) t_end"),

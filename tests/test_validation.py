@@ -1,6 +1,7 @@
 """Bad input is refused loudly: ValueError naming the item at Scene.build() / the solve; traced values through the
 result status; solver failures as statuses with the last converged state."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -273,3 +274,14 @@ def test_hht_step_below_the_minimum_is_a_status_with_the_last_state():
     with pytest.raises(cj.SolverError, match=r"reached t = ") as info:
         cj.simulate(model, t_end=0.02, dt=0.01, integrator=hht, mass=cj.LumpedMass())
     np.testing.assert_array_equal(np.asarray(info.value.result.x), np.asarray(traj.x))
+
+
+def test_inertia_constants_are_checked_inside_compiled_code():
+    """``invalid_values`` (the in-program check of traced values): a ``rho_*`` inertia constant may be NaN
+    (unset) or finite and >= 0; negative or infinite is invalid."""
+    model = cj.scenes.bend_45(n=2).build()
+    assert not bool(validation.invalid_values(model))
+    for name in ("rho_A", "rho_Ix", "rho_Iy", "rho_Iz"):
+        for value, bad in ((2.0, False), (0.0, False), (jnp.nan, False), (-1.0, True), (jnp.inf, True)):
+            m = eqx.tree_at(lambda m, n=name: getattr(m.beams.section, n), model, jnp.full((2,), value))
+            assert bool(validation.invalid_values(m)) is bad, (name, value)

@@ -914,17 +914,17 @@ def consistent_mass(ref: BeamReference, section: BeamSection) -> Matrix12:
     factors.
     """
     L = ref.length
-    rho = section.density
-    mA = rho * section.A
+    mA = section.mass_per_length
+    Ix, Iy, Iz = section.rotary_inertia
     dtype = jnp.result_type(L, mA)
 
     def c(b):
         return jnp.asarray(b, dtype)
 
-    M = mA * L / 6.0 * c(_M_AXIAL) + rho * (section.Iy + section.Iz) * L / 6.0 * c(_M_TORSION)
-    for trans, rotary, inertia in ((_MY_T, _MY_R, section.Iz), (_MZ_T, _MZ_R, section.Iy)):
+    M = mA * L / 6.0 * c(_M_AXIAL) + Ix * L / 6.0 * c(_M_TORSION)
+    for trans, rotary, inertia in ((_MY_T, _MY_R, Iz), (_MZ_T, _MZ_R, Iy)):
         M = M + mA * L / 420.0 * (c(trans[0]) + L * c(trans[1]) + L**2 * c(trans[2]))
-        M = M + rho * inertia / (30.0 * L) * (c(rotary[0]) + L * c(rotary[1]) + L**2 * c(rotary[2]))
+        M = M + inertia / (30.0 * L) * (c(rotary[0]) + L * c(rotary[1]) + L**2 * c(rotary[2]))
     return M
 
 
@@ -934,10 +934,9 @@ def lumped_mass(ref: BeamReference, section: BeamSection) -> Float[Array, "12"]:
     Translations ``rho A L / 2``; rotations ``rho (Iy + Iz) L / 2`` about the axis, ``rho Iy L / 2`` about y and
     ``rho Iz L / 2`` about z (the section's own rotary inertia; Chrono's artificial 1/500 factor is not used).
     """
-    half = 0.5 * section.density * ref.length
-    node = jnp.stack(
-        [half * section.A] * 3 + [half * (section.Iy + section.Iz), half * section.Iy, half * section.Iz]
-    )
+    half = 0.5 * ref.length
+    Ix, Iy, Iz = section.rotary_inertia
+    node = jnp.stack([half * section.mass_per_length] * 3 + [half * Ix, half * Iy, half * Iz])
     return jnp.concatenate([node, node])
 
 
@@ -1146,11 +1145,11 @@ def lumped_node_inertia(ref: BeamReference, section: BeamSection) -> tuple[Float
     node moves as a rigid body (``J dw/dt + w x J w``); the change of the element axes relative to the node by
     the small local rotations is neglected.
     """
-    half = 0.5 * section.density * ref.length
-    diag = jnp.stack([half * (section.Iy + section.Iz), half * section.Iy, half * section.Iz])
+    half = 0.5 * ref.length
+    diag = half * jnp.stack(section.rotary_inertia)
     offsets = jax.vmap(rot.quat_to_matrix)(ref.q_offset)  # element rest axes in node axes
     inertia = jnp.einsum("nij,j,nkj->nik", offsets, diag, offsets)
-    return half * section.A, inertia
+    return half * section.mass_per_length, inertia
 
 
 def gravity_potential(
@@ -1170,7 +1169,7 @@ def gravity_potential(
     deflection = (c * (theta_a[2] - theta_b[2]), -c * (theta_a[1] - theta_b[1]))  # along e2, e3
     R_F = jnp.stack([jnp.stack(row) for row in f.rows])
     integral = 0.5 * ref.length * (x[0] + x[1]) + R_F[:, 1] * deflection[0] + R_F[:, 2] * deflection[1]
-    return -section.density * section.A * jnp.dot(gravity, integral)
+    return -section.mass_per_length * jnp.dot(gravity, integral)
 
 
 def gravity_force(
@@ -1191,7 +1190,7 @@ def gravity_force(
     lam = jax.vmap(rot.Lambda)(theta)
     R_n = jax.vmap(rot.quat_to_matrix)(q)
     gamma = frame_spin_jacobian(x, q, ref)
-    mA = section.density * section.A
+    mA = section.mass_per_length
     c = ref.length**2 / 12.0
     g = R_F.T @ gravity  # F axes
     zero = jnp.zeros_like(g[0])
