@@ -16,6 +16,7 @@ import math
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 __all__ = ["BeamSection", "Material", "SolidMaterial", "rectangle_torsion_constant"]
@@ -84,6 +85,19 @@ class BeamSection(eqx.Module):
     rho_Ix: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
     rho_Iy: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
     rho_Iz: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
+
+    def __init__(self, E, G, A, Iy, Iz, J, density=0.0, rho_A=math.nan, rho_Ix=math.nan, rho_Iy=math.nan,
+                 rho_Iz=math.nan):
+        self.E, self.G, self.A, self.Iy, self.Iz, self.J = E, G, A, Iy, Iz, J
+        # per-element arrays of the stiffness constants: a scalar density or rho_* (e.g. a default) takes their
+        # shape, so that the section maps under vmap like its stiffness
+        shape = jnp.broadcast_shapes(*(np.shape(v) for v in (E, G, A, Iy, Iz, J)))
+
+        def like(v):
+            return jnp.broadcast_to(_as_float(v), shape) if shape and np.ndim(v) == 0 else v
+
+        self.density = like(density)
+        self.rho_A, self.rho_Ix, self.rho_Iy, self.rho_Iz = (like(v) for v in (rho_A, rho_Ix, rho_Iy, rho_Iz))
 
     @property
     def mass_per_length(self) -> Float[Array, "*batch"]:

@@ -322,9 +322,9 @@ def check_mechanism(model) -> None:
 def invalid_values(model, dynamics: bool = False) -> Bool[Array, ""]:
     """True when the model holds values that ``Scene.build`` would have refused (for values that were traced):
     non-finite coordinates, quaternions or loads, non-unit quaternions, non-positive section constants or
-    a negative density or ``rho_*`` inertia constant, a zero beam length, solid materials out of range, non-positive tie stiffnesses; with
-    ``dynamics``, also non-finite initial velocities and negative or non-finite point masses. Evaluated inside
-    compiled code."""
+    a negative density or ``rho_*`` inertia constant (NaN: unset), a zero beam length, solid materials out of
+    range, non-positive tie stiffnesses; with ``dynamics``, also non-finite initial velocities and negative or
+    non-finite point masses. Evaluated inside compiled code."""
     leaves = [model.x0, model.q0, model.force, model.moment, model.gravity]
     bad = jnp.zeros((), bool)
     for leaf in leaves:

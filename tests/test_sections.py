@@ -65,6 +65,19 @@ def test_sections_are_differentiable_and_jittable():
     np.testing.assert_allclose(jax.vmap(torsion_stiffness)(widths), [torsion_stiffness(w) for w in widths], rtol=1e-12)
 
 
+def test_per_element_section_maps_under_vmap_with_its_defaults():
+    """Per-element arrays of the stiffness constants: the omitted density and the unset ``rho_*`` take their shape,
+    so the section maps under ``vmap``; a given scalar inertia does too."""
+    n = 3
+    sec = cj.BeamSection(E=jnp.full(n, 1e7), G=jnp.full(n, 4e6), A=jnp.linspace(1.0, 2.0, n), Iy=jnp.full(n, 0.1),
+                         Iz=jnp.full(n, 0.2), J=jnp.full(n, 0.3))
+    assert all(getattr(sec, k).shape == (n,) for k in ("density", "rho_A", "rho_Ix", "rho_Iy", "rho_Iz"))
+    given = sec.with_inertia(rho_A=2.0)
+    np.testing.assert_allclose(jax.vmap(lambda s: s.mass_per_length)(given), [2.0] * n)
+    np.testing.assert_allclose(jax.vmap(lambda s: s.rotary_inertia[0])(sec.with_inertia(rho_Ix=0.5)), [0.5] * n)
+    assert cj.BeamSection(E=1.0, G=1.0, A=1.0, Iy=1.0, Iz=1.0, J=1.0).rho_A.shape == ()
+
+
 def test_solid_material_constants_and_voigt_matrix():
     m = cj.SolidMaterial(E=2.0e11, nu=0.3, density=7800.0)
     np.testing.assert_allclose(m.lame_mu, 2.0e11 / 2.6)

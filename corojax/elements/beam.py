@@ -911,7 +911,9 @@ def consistent_mass(ref: BeamReference, section: BeamSection) -> Matrix12:
     Axial and torsion: linear shape functions (``rho A L / 6 [2 1; 1 2]``, ``rho (Iy + Iz) L / 6 [2 1; 1 2]``);
     bending: cubic Hermite translational mass ``rho A L / 420 [...]`` plus the section's rotary inertia
     ``rho I / (30 L) [...]`` (Rayleigh beam: ``I = Iz`` for deflection along y, ``Iy`` along z). No artificial
-    factors.
+    factors. ``rho A`` and ``rho (Iy + Iz)``, ``rho Iy``, ``rho Iz`` are the section's
+    :attr:`~corojax.BeamSection.mass_per_length` and :attr:`~corojax.BeamSection.rotary_inertia` (given apart from
+    the geometry, or density times it).
     """
     L = ref.length
     mA = section.mass_per_length
@@ -932,7 +934,8 @@ def lumped_mass(ref: BeamReference, section: BeamSection) -> Float[Array, "12"]:
     """Diagonal lumped mass in element axes (12,): half the element at each node.
 
     Translations ``rho A L / 2``; rotations ``rho (Iy + Iz) L / 2`` about the axis, ``rho Iy L / 2`` about y and
-    ``rho Iz L / 2`` about z (the section's own rotary inertia; Chrono's artificial 1/500 factor is not used).
+    ``rho Iz L / 2`` about z (the section's own rotary inertia; Chrono's artificial 1/500 factor is not used);
+    ``rho A`` and ``rho I`` as in :func:`consistent_mass`.
     """
     half = 0.5 * ref.length
     Ix, Iy, Iz = section.rotary_inertia
