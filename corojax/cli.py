@@ -176,7 +176,7 @@ def _timed(fn):
 
 
 def _integrate(model, t_end: float, dt: float, alpha: float, mass: str, damping=None, save_every: int = 1,
-               meter=None):
+               meter=None, load=None):
     import corojax as cj
 
     meter = cj.NoProgressMeter() if meter is None else meter
@@ -185,7 +185,7 @@ def _integrate(model, t_end: float, dt: float, alpha: float, mass: str, damping=
                 "kinematics": model.kinematics, "frame_hint": _frame_hint(model)}
     run = lambda: cj.simulate(  # noqa: E731
         model, t_end, dt, integrator=cj.HHT(alpha=alpha), mass=mass_model, damping=damping, save_every=save_every,
-        throw=False, progress_meter=meter,
+        throw=False, progress_meter=meter, load=load,
     )
     return settings, *_timed(run)
 
@@ -289,7 +289,8 @@ def _simulate(args) -> int:
     dt = args.dt if args.dt is not None else dt
     kwargs = {} if args.elements is None else {"n": args.elements}
     model = factory(**kwargs).build(kinematics=args.kinematics, frame_hint=args.frame_hint or "average_y")
-    settings, traj, seconds = _integrate(model, t_end, dt, args.alpha, args.mass, meter=_meter(args))
+    settings, traj, seconds = _integrate(model, t_end, dt, args.alpha, args.mass, meter=_meter(args),
+                                         load=scenes.DYNAMIC_LOADS.get(args.scene))
     return _dynamic_report(args.scene, model, traj, settings, model.n_nodes - 1, seconds, args)
 
 

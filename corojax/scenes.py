@@ -31,6 +31,7 @@ __all__ = [
     "timoshenko_tip_deflection",
     "CANONICAL",
     "DYNAMIC",
+    "DYNAMIC_LOADS",
 ]
 
 
@@ -248,7 +249,12 @@ CANONICAL = {
 DYNAMIC = {
     "flexible-pendulum": (flexible_pendulum, 4.0, 0.005),
     "cantilever-free-vibration": (cantilever_free_vibration, 0.25, 2.5e-4),
+    "right-angle-cantilever": (right_angle_cantilever, 30.0, 0.05),
 }
+
+# the load factors in time of the dynamic scenes whose loads vary (``corojax simulate`` passes them as ``load``);
+# the others keep their loads at factor 1
+DYNAMIC_LOADS = {"right-angle-cantilever": right_angle_cantilever_load}
 
 
 def solid_cantilever(

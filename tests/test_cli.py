@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import corojax as cj
 from corojax import cli
 
 
@@ -69,6 +70,31 @@ def test_simulate_pendulum_json_and_plot(tmp_path, capsys):
     assert png.stat().st_size > 10_000
     assert cli.main(["simulate", "flexible-pendulum", "--dt", "0.3", "--t-end", "1.0"]) == 2
     assert "whole number" in capsys.readouterr().err
+
+
+def test_simulate_passes_the_scene_load_history(monkeypatch):
+    """``corojax simulate right-angle-cantilever`` hands the scene's load pulse to the integration (scenes without
+    one keep factor 1: ``load=None``); the integration itself is replaced here (the wiring, not the dynamics: those
+    are in tests/test_dynamics_hht.py)."""
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake(model, t_end, dt, alpha, mass, **kwargs):
+        seen.update(t_end=t_end, dt=dt, nodes=model.n_nodes, **kwargs)
+        raise Stop
+
+    monkeypatch.setattr(cli, "_integrate", fake)
+    with pytest.raises(Stop):
+        cli.main(["simulate", "right-angle-cantilever", "--elements", "2", "--no-cache"])
+    assert seen["load"] is cj.scenes.right_angle_cantilever_load
+    assert (seen["t_end"], seen["dt"], seen["nodes"]) == (30.0, 0.05, 5)
+    with pytest.raises(Stop):
+        cli.main(["simulate", "flexible-pendulum", "--no-cache"])
+    assert seen["load"] is None
+    assert float(cj.scenes.right_angle_cantilever_load(1.0)) == 50.0
+    assert float(cj.scenes.right_angle_cantilever_load(2.5)) == 0.0
 
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
