@@ -22,11 +22,11 @@ from .elements.hexa import Hexa8, Hexa20
 from .elements.solid import AbstractSolid
 from .elements.tetra import Tetra4, Tetra10
 from .model import DOF_NAMES, KINEMATICS, BeamGroup, DofMap, Model, SolidGroup, StaticArray, TieGroup
-from .sections import BeamSection, Material
+from .sections import INERTIA_FIELDS, BeamSection, Material
 
 __all__ = ["Scene"]
 
-_SECTION_FIELDS = ("E", "G", "A", "Iy", "Iz", "J", "density", "rho_A", "rho_Ix", "rho_Iy", "rho_Iz")
+_SECTION_FIELDS = ("E", "G", "A", "Iy", "Iz", "J", "density", *INERTIA_FIELDS)
 _MATERIAL_FIELDS = ("E", "nu", "density")
 SOLID_TYPES: tuple[type[AbstractSolid], ...] = (Tetra4, Tetra10, Hexa8, Hexa20)
 """Solid element types, in the order of ``Model.solids``."""

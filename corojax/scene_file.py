@@ -96,7 +96,7 @@ import numpy as np
 from ._atomic import atomic_write
 from .elements.beam import FRAME_HINTS
 from .model import DOF_NAMES, KINEMATICS
-from .sections import BeamSection
+from .sections import INERTIA_FIELDS, BeamSection
 
 __all__ = ["read", "write", "dumps", "ANALYSES"]
 
@@ -128,7 +128,6 @@ _SHAPES = {
     "tube": ({"E", "nu", "outer_radius", "thickness"}, BeamSection.tube),
 }
 _RAW = ("E", "G", "A", "Iy", "Iz", "J")
-_INERTIA = ("rho_A", "rho_Ix", "rho_Iy", "rho_Iz")  # optional, any section: BeamSection.with_inertia
 _MATERIAL = ("E", "nu", "density")
 
 
@@ -157,8 +156,8 @@ def _section(name: str, table: Any) -> BeamSection:
     if not isinstance(table, dict):
         raise ValueError(f"{where} must be a table")
     shape = table.get("shape")
-    optional = {"density", *_INERTIA}
-    inertia = {k: float(table[k]) for k in _INERTIA if k in table}
+    optional = {"density", *INERTIA_FIELDS}
+    inertia = {k: float(table[k]) for k in INERTIA_FIELDS if k in table}
     if shape is None:
         _check_keys(table, where, set(_RAW), optional)
         return BeamSection(**{k: float(table[k]) for k in (*_RAW, "density") if k in table}, **inertia)
@@ -166,7 +165,7 @@ def _section(name: str, table: Any) -> BeamSection:
         raise ValueError(f"{where}: unknown shape {shape!r}; use one of {', '.join(_SHAPES)} or the raw constants")
     keys, make = _SHAPES[shape]
     _check_keys(table, where, keys | {"shape"}, optional)
-    section = make(**{k: float(v) for k, v in table.items() if k != "shape" and k not in _INERTIA})
+    section = make(**{k: float(v) for k, v in table.items() if k != "shape" and k not in INERTIA_FIELDS})
     return section.with_inertia(**inertia) if inertia else section
 
 
@@ -506,11 +505,11 @@ def dumps(scene, analysis: dict | None = None) -> str:
     blocks = [(conn, _index_of(sections, sec), up) for conn, sec, up in scene._beam_blocks]
     for k, sec in enumerate(sections):
         lines += ["", f"[sections.s{k}]"]
-        for field in (*_RAW, "density", *_INERTIA):
+        for field in (*_RAW, "density", *INERTIA_FIELDS):
             value = _concrete(getattr(sec, field), f"section constant {field}")
             if value.ndim:
                 raise ValueError("to_toml: per-element section arrays are not supported in scene files; use one section per block")
-            if field in _INERTIA and np.isnan(value):
+            if field in INERTIA_FIELDS and np.isnan(value):
                 continue  # unset: from density
             lines.append(f"{field} = {_value(float(value))}")
     materials: list = []

@@ -19,7 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-__all__ = ["BeamSection", "Material", "SolidMaterial", "rectangle_torsion_constant"]
+__all__ = ["BeamSection", "Material", "SolidMaterial", "rectangle_torsion_constant", "INERTIA_FIELDS"]
+
+INERTIA_FIELDS = ("rho_A", "rho_Ix", "rho_Iy", "rho_Iz")
+"""The :class:`BeamSection` inertia constants that NaN leaves unset (then taken from ``density`` and the geometry)."""
 
 Scalar = Float[Array, ""]
 
@@ -80,11 +83,12 @@ class BeamSection(eqx.Module):
     Iy: Float[Array, "*batch"] = eqx.field(converter=_as_float)
     Iz: Float[Array, "*batch"] = eqx.field(converter=_as_float)
     J: Float[Array, "*batch"] = eqx.field(converter=_as_float)
-    density: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=0.0)
-    rho_A: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
-    rho_Ix: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
-    rho_Iy: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
-    rho_Iz: Float[Array, "*batch"] = eqx.field(converter=_as_float, default=math.nan)
+    # defaults in __init__
+    density: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    rho_A: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    rho_Ix: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    rho_Iy: Float[Array, "*batch"] = eqx.field(converter=_as_float)
+    rho_Iz: Float[Array, "*batch"] = eqx.field(converter=_as_float)
 
     def __init__(self, E, G, A, Iy, Iz, J, density=0.0, rho_A=math.nan, rho_Ix=math.nan, rho_Iy=math.nan,
                  rho_Iz=math.nan):

@@ -15,6 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool
 
+from .sections import INERTIA_FIELDS
+
 __all__ = [
     "check_beam_geometry",
     "check_duplicate_beams",
@@ -120,20 +122,19 @@ def check_coincident_nodes(x: np.ndarray, used: np.ndarray) -> None:
         )
 
 
-# section constants that may be zero (statics, massless members), and those NaN leaves unset (BeamSection.rho_*)
-_SECTION_NON_NEGATIVE = ("density", "rho_A", "rho_Ix", "rho_Iy", "rho_Iz")
-_SECTION_UNSET_BY_NAN = ("rho_A", "rho_Ix", "rho_Iy", "rho_Iz")
+# section constants that may be zero (statics, massless members); NaN leaves those of INERTIA_FIELDS unset
+_SECTION_NON_NEGATIVE = ("density", *INERTIA_FIELDS)
 
 
 def check_section_constant(name: str, value: np.ndarray, where: str) -> None:
     """``value`` of section constant ``name`` must be finite and > 0 (``density`` and the ``rho_*`` inertia
     constants >= 0: zero is allowed for statics and for massless members; a ``rho_*`` may be NaN: unset)."""
-    if name in _SECTION_UNSET_BY_NAN and np.isnan(value):
+    if name in INERTIA_FIELDS and np.isnan(value):
         return
     bad = not np.isfinite(value) or (value < 0 if name in _SECTION_NON_NEGATIVE else value <= 0)
     if bad:
         need = "finite and >= 0" if name in _SECTION_NON_NEGATIVE else "finite and > 0"
-        unset = " (or NaN: from density)" if name in _SECTION_UNSET_BY_NAN else ""
+        unset = " (or NaN: from density)" if name in INERTIA_FIELDS else ""
         raise ValueError(f"{where}: section constant {name} = {value} must be {need}{unset}")
 
 
@@ -341,7 +342,7 @@ def invalid_values(model, dynamics: bool = False) -> Bool[Array, ""]:
             v = getattr(sec, name)
             bad = bad | ~jnp.all(jnp.isfinite(v) & (v > 0))
         bad = bad | ~jnp.all(jnp.isfinite(sec.density) & (sec.density >= 0))
-        for name in _SECTION_UNSET_BY_NAN:
+        for name in INERTIA_FIELDS:
             v = getattr(sec, name)
             bad = bad | ~jnp.all(jnp.isnan(v) | (jnp.isfinite(v) & (v >= 0)))
         bad = bad | ~jnp.all(model.beams.reference.length > 0)
