@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 
 from . import progress
+from .implicit import jvp_live
 from .linalg import AbstractLinearSolver, SparsityPattern
 from .progress import AbstractProgressMeter, NoProgressMeter
 from .statics import RESULTS
@@ -74,16 +75,20 @@ def _identity(rule: _StepRule, solution, post_consts, tangent_consts):
     return solution
 
 
-@_identity.defjvp
 def _identity_jvp(rule, primals, tangents):
+    """Tangent rule (``symbolic_zeros=True``): only the constants with a tangent are differentiated
+    (:func:`corojax.implicit.jvp_live`)."""
     solution, post_consts, tangent_consts = primals
     _, dpost, _ = tangents
     du0 = jnp.zeros((rule.n_free,), jax.tree.leaves(solution)[0].dtype)
-    _, dr = jax.jvp(lambda c: rule.post(du0, *c)[0], (post_consts,), (dpost,))
+    _, dr = jvp_live(lambda c: rule.post(du0, *c)[0], (post_consts,), (dpost,))
     K = rule.tangent(*tangent_consts)
     du = -rule.linear_solver.solve(rule.linear_solver.init(rule.pattern), K, dr)
-    _, dsolution = jax.jvp(lambda c, u: rule.post(u, *c)[1], (post_consts, du0), (dpost, du))
+    _, dsolution = jvp_live(lambda c, u: rule.post(u, *c)[1], (post_consts, du0), (dpost, du))
     return solution, dsolution
+
+
+_identity.defjvp(_identity_jvp, symbolic_zeros=True)
 
 
 def implicit_step(

@@ -50,7 +50,7 @@ The moments of step ``n`` in the ``-alpha g(n)`` term are carried into the node 
 
 **Derivatives.** With ``HHT(adjoint=CheckpointAdjoint())`` (fixed steps, checkpointed scans) every step is
 differentiated implicitly (:mod:`corojax.adjoint`): Newton runs on ``stop_gradient``-ed inputs and the step's
-solution carries ``du = -K^-1 dR/dtheta`` with the exact (autodiff) effective tangent, so trajectories are
+solution carries ``du = -K^-1 dR/dtheta`` with the exact effective tangent (``ExactTangent``), so trajectories are
 differentiable, in forward and reverse mode, with respect to the Model's float leaves (a Scene built from traced
 values), the initial state, Rayleigh coefficients and ``alpha``. Rayleigh coefficients given as Python numbers are static (a zero drops its
 term from the compiled program); JAX arrays are traced and keep their terms.
@@ -98,7 +98,7 @@ from .linalg import AbstractLinearSolver, default_solver, to_dense
 from .model import Model
 from .progress import AbstractProgressMeter, NoProgressMeter
 from .statics import RESULTS, SolverError, _converged, _increment_norm, _Outcome
-from .tangents import AbstractTangent, AutodiffTangent, ExactTangent
+from .tangents import AbstractTangent, ExactTangent
 
 __all__ = [
     "AbstractMass",
@@ -897,7 +897,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
             return r, (_NodeData(x, q, *rates), g1)
 
         def exact_tangent(solution):
-            return effective_tangent(start, g_start, solution[0].x, solution[0].q, h, t1, AutodiffTangent())
+            return effective_tangent(start, g_start, solution[0].x, solution[0].q, h, t1, ExactTangent())
 
         (new, g1), (it, status) = implicit_step(solve, post, exact_tangent, linear_solver, d.pattern(), d.n_free)
         return new, g1, it, status

@@ -11,7 +11,7 @@ the model: fixed translations are ``x* + (x0(theta) - x0*)``; nodes with a fixed
 ``q0(theta) q0*^-1 q*`` (a support that turns turns the node with it; a hinge keeps its free angle). The implicit
 function theorem gives the derivative of the increment ``u = (dx, dphi)`` at ``u = 0``,
 
-    du/dtheta = -K^-1 dr/dtheta,     K = dr/du   (the EXACT tangent: AutodiffTangent + load stiffness),
+    du/dtheta = -K^-1 dr/dtheta,     K = dr/du   (the EXACT tangent: ExactTangent + load stiffness),
 
 whatever tangent Newton used, and the state derivative follows from the chain rule through ``xb, qb`` and the
 increment map. :func:`equilibrium` wraps this as a ``jax.custom_jvp`` whose primal is the identity on ``(x*, q*)``:
@@ -32,13 +32,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, Float
 
 from . import assembly
 from . import rotations as rot
 from .linalg import AbstractLinearSolver
 from .model import Model
-from .tangents import AutodiffTangent
+from .tangents import ExactTangent
 
 __all__ = ["equilibrium"]
 
@@ -79,12 +80,43 @@ def equilibrium(
     return x, q
 
 
-@equilibrium.defjvp
+def jvp_live(fun, primals: tuple, tangents: tuple):
+    """``jax.jvp(fun, primals, tangents)`` for tangents that may hold :class:`~jax.custom_derivatives.SymbolicZero`
+    leaves (the tangent rules of ``custom_jvp(..., symbolic_zeros=True)``): only the other leaves are
+    differentiated; the rest enter ``fun`` as constants. Returns ``(fun(*primals), tangent of the output)`` (zeros
+    when every tangent is symbolic).
+
+    Why: a rule given dense zeros differentiates along every leaf of its inputs (all section constants, the
+    reference geometry, the supports...), and an un-jitted ``jax.grad``, whose forward part JAX compiles apart
+    with those zeros as known values, compiles every one of those products: a 6-element cantilever's
+    ``jax.grad`` of ``solve_static`` took 31-35 s (that forward part 51,000 operations, against 14,800 for the
+    whole ``jit(grad)`` program), 19-21 s with this."""
+    is_zero = lambda t: isinstance(t, SymbolicZero)  # noqa: E731
+    leaves, treedef = jax.tree.flatten(primals)
+    dleaves = jax.tree.flatten(tangents, is_leaf=is_zero)[0]
+    if len(dleaves) != len(leaves):
+        raise ValueError(f"jvp_live: {len(leaves)} primal leaves but {len(dleaves)} tangent leaves")
+    live = [i for i, t in enumerate(dleaves) if not is_zero(t)]
+
+    def call(values):
+        full = list(leaves)
+        for i, v in zip(live, values):
+            full[i] = v
+        return fun(*jax.tree.unflatten(treedef, full))
+
+    values = [leaves[i] for i in live]
+    if not live:
+        out = call(values)
+        return out, jax.tree.map(jnp.zeros_like, out)
+    return jax.jvp(call, (values,), ([dleaves[i] for i in live],))
+
+
 def _equilibrium_jvp(primals, tangents):
+    """Tangent rule of :func:`equilibrium` (``symbolic_zeros=True``): only the model leaves whose tangent is not a
+    symbolic zero are differentiated (:func:`jvp_live`)."""
     model, x_star, q_star, lam, linear_solver = primals
     dmodel = tangents[0]
-    dtype = model.dtype
-    du0 = jnp.zeros((model.dofs.n_free,), dtype)
+    du0 = jnp.zeros((model.dofs.n_free,), model.dtype)
 
     def state(m, du):
         xb, qb = _base_state(m, x_star, q_star, model.x0, model.q0)
@@ -93,9 +125,12 @@ def _equilibrium_jvp(primals, tangents):
     def residual(m):
         return assembly.residual(m, *state(m, du0), lam)
 
-    _, dr = jax.jvp(residual, (model,), (dmodel,))
-    K = assembly.tangent_values(model, x_star, q_star, lam, AutodiffTangent())
+    _, dr = jvp_live(residual, (model,), (dmodel,))
+    K = assembly.tangent_values(model, x_star, q_star, lam, ExactTangent())
     solver_state = linear_solver.init(model.dofs.pattern())
     du = -linear_solver.solve(solver_state, K, dr)
-    _, (dx, dq) = jax.jvp(state, (model, du0), (dmodel, du))
+    _, (dx, dq) = jvp_live(state, (model, du0), (dmodel, du))
     return (x_star, q_star), (dx, dq)
+
+
+equilibrium.defjvp(_equilibrium_jvp, symbolic_zeros=True)

@@ -507,20 +507,19 @@ def solve_static(
     **Returns:** a :class:`StaticResult`.
 
     **Derivatives.** ``res.x``, ``res.q`` and every row of ``res.path.x``, ``res.path.q`` are differentiable
-    (``jax.grad``, ``jacrev``, ``jvp``, ``jacfwd``, under ``vmap`` and ``jit``) with respect to every float leaf
-    of ``model``, by implicit differentiation at the converged equilibrium (:mod:`corojax.implicit`): Newton
-    itself runs on ``jax.lax.stop_gradient(model)`` and is never differentiated; a reverse-mode gradient costs
-    one assembly of the exact (autodiff) tangent and one transposed solve with ``linear_solver``, whatever
+    (``jax.grad``, ``jacrev``, ``jvp``, ``jacfwd``, under ``vmap`` and ``jit``) with respect to every float leaf of
+    ``model``, by implicit differentiation at the converged equilibrium (:mod:`corojax.implicit`): Newton itself
+    runs on ``jax.lax.stop_gradient(model)`` and is never differentiated; a reverse-mode gradient costs one assembly
+    of the exact tangent (:class:`~corojax.ExactTangent`) and one transposed solve with ``linear_solver``, whatever
     ``tangent`` Newton used. The values are identical to an undifferentiated solve. Reach parameters either by
     building the Scene from traced values inside the differentiated function (section constants, e.g.
-    ``BeamSection.rectangle(E=E, width=w, ...)``, node coordinates, loads, support positions), or through the
-    leaves of a built Model (``eqx.tree_at``): ``beams.section.{E, G, A, Iy, Iz, J, density}`` ``(e,)``,
-    ``force``, ``moment`` ``(n, 3)``, ``gravity`` ``(3,)``, ``point_mass``, ``beams.reference.{length,
-    q_offset}`` (rest geometry), ``x0`` / ``q0`` at supported dofs (a prescribed support displacement /
-    rotation; at free dofs they are only Newton's starting point and have zero derivative). ``load_factor``,
-    ``path.load_factor`` and the counters are not differentiated. Derivatives are first order, of the
-    equilibrium that was found at its (fixed) load factor, NaN where its tangent is singular, and meaningful
-    only where ``converged``.
+    ``BeamSection.rectangle(E=E, width=w, ...)``, node coordinates, loads, support positions), or through the leaves
+    of a built Model (``eqx.tree_at``): ``beams.section.{E, G, A, Iy, Iz, J, density}`` ``(e,)``, ``force``,
+    ``moment`` ``(n, 3)``, ``gravity`` ``(3,)``, ``point_mass``, ``beams.reference.{length, q_offset}`` (rest
+    geometry), ``x0`` / ``q0`` at supported dofs (a prescribed support displacement / rotation; at free dofs they
+    are only Newton's starting point and have zero derivative). ``load_factor``, ``path.load_factor`` and the
+    counters are not differentiated. Derivatives are first order, of the equilibrium that was found at its (fixed)
+    load factor, NaN where its tangent is singular, and meaningful only where ``converged``.
     """
     if not isinstance(model, Model):
         raise ValueError(f"solve_static expects a Model from Scene.build(), got {type(model).__name__}")

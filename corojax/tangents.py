@@ -2,7 +2,7 @@
 
 Passed to the solvers as ``tangent=...``, like diffrax passes solvers (default :class:`ExactTangent`). The Newton
 equilibrium does not depend on the choice (the residual is always the element force of eq. 7); only the
-convergence rate does. Gradients by implicit differentiation always use the exact (autodiff) derivative of the
+convergence rate does. Gradients by implicit differentiation always use the exact derivative of the
 residual.
 
 Every strategy has a beam path (``beam``) and a solid path (``solid``, any element of

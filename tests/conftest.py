@@ -91,6 +91,8 @@ _LONG_FIRST = (
 #   differences test stays), test_beam.py::test_cantilever_rolls_up_into_full_circle[AutodiffTangent] (CRF and
 #   symmetric CRF stay; autodiff equals ExactTangent to round-off). test_properties.py's two per-example-solve tests
 #   run 100 examples instead of 200.
+#   2026-12-24 (nineteenth session, new): test_statics.py::test_lee_frame_limit_load_converges_to_the_published_value
+#   (three compiled paths; the 10-element limit point and snap-back test stays)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

@@ -5,7 +5,7 @@ a built Model), in reverse and forward mode, under ``vmap`` and ``jit``.
 Compilation dominates the cost (a Newton program takes 10-50 s to compile on the 2-core test machine), so each
 scene is compiled as few times as possible: the finite differences of the 45-degree bend run through the same
 compiled program that returns the forward- and reverse-mode Jacobians, and Newton uses the hand CRF tangent,
-which compiles faster (the adjoint always uses the exact autodiff tangent).
+which compiles faster (the adjoint always uses the exact tangent, ``ExactTangent``).
 """
 
 import equinox as eqx
@@ -237,3 +237,34 @@ def test_support_position_and_arc_length_row_gradients():
     print(f"\narc-length row lam = {lam:.4f}: d tip / d(E, s) = {np.asarray(fwd).tolist()}, FD {fd.tolist()}")
     np.testing.assert_allclose(np.asarray(fwd), fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
     np.testing.assert_allclose(np.asarray(fwd)[:, 1], [0.0, 1.0, 0.0], atol=1e-9)  # the support carries the beam
+
+
+def test_jvp_live_differentiates_only_the_leaves_with_a_tangent():
+    """``implicit.jvp_live`` (the tangent rules' JVP over symbolic zeros) equals ``jax.jvp`` with dense zeros where
+    the tangents are symbolic, and gives zeros when all are."""
+    from jax.custom_derivatives import SymbolicZero
+
+    from corojax.implicit import jvp_live
+
+    def fun(a, b):
+        return jnp.sin(a["u"]) * b[0] + a["v"] ** 2, jnp.cos(b[1]).sum()
+
+    a = {"u": jnp.linspace(0.1, 0.9, 4), "v": jnp.arange(4.0)}
+    b = (jnp.asarray(1.5), jnp.asarray([0.3, 0.7]))
+    da = {"u": jnp.asarray([1.0, -2.0, 0.5, 3.0]), "v": jnp.zeros(4)}
+    db = (jnp.asarray(0.0), jnp.asarray([0.25, -1.0]))
+
+    def symbolic(x):
+        return SymbolicZero(jax.typeof(x).to_tangent_aval())
+
+    sparse_a = {"u": da["u"], "v": symbolic(a["v"])}
+    sparse_b = (symbolic(b[0]), db[1])
+    out, dout = jvp_live(fun, (a, b), (sparse_a, sparse_b))
+    ref, dref = jax.jvp(fun, (a, b), (da, db))
+    for got, want in zip(jax.tree.leaves((out, dout)), jax.tree.leaves((ref, dref))):
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-15, atol=0)
+    out, dout = jvp_live(fun, (a, b), (jax.tree.map(symbolic, a), jax.tree.map(symbolic, b)))
+    assert all(float(jnp.abs(t).max()) == 0.0 for t in jax.tree.leaves(dout))
+    np.testing.assert_allclose(np.asarray(out[0]), np.asarray(ref[0]), rtol=1e-15)
+    with pytest.raises(ValueError, match="tangent leaves"):
+        jvp_live(fun, (a, b), (sparse_a,))

@@ -253,6 +253,63 @@ def test_toggle_frame_arc_length_with_the_second_order_correction(toggle_path):
     _check_toggle_path(model, path)  # it passes the limit point too, on the equilibrium path
 
 
+def _lee_frame_path(n: int, ds: float, steps: int):
+    """Lee's frame with ``n`` elements per member, its arc-length path, the load node's (u, v) displacements
+    ``(steps, 2)`` and the limit load: the parabola through the three path points around the first fall of the load
+    factor, in the path's arc coordinate (sum of the translational increments)."""
+    model = scenes.lee_frame(n).build()
+    path = cj.arc_length(model, ds=ds, max_steps=steps)
+    lam = np.asarray(path.load_factor)
+    node = int(np.flatnonzero(np.asarray(model.force)[:, 1])[0])
+    uv = np.asarray(path.x)[:, node, :2] - np.asarray(model.x0)[node, :2]
+    free = np.asarray(model.dofs.free.array)
+    translations = free[free % 6 < 3]
+    flat = np.asarray(path.x).reshape(steps, -1)[:, 3 * (translations // 6) + translations % 6]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(flat, axis=0), axis=1))])
+    k = int(np.flatnonzero(np.diff(lam) < 0)[0])  # the discrete maximum before the first fall
+    c = np.polyfit(s[k - 1:k + 2], lam[k - 1:k + 2], 2)
+    return model, path, uv, k, float(c[2] - c[1] ** 2 / (4.0 * c[0]))
+
+
+def test_lee_frame_limit_point_and_snap_back():
+    """Lee's frame (10 elements per member) by arc length: the limit load within 1 % of the published P L^2 / EI =
+    18.55 (the rest is the mesh: the slow test below converges it), then the snap-back (the load point moves back
+    up while the load still falls), the load through zero to a second limit point, every path point an equilibrium,
+    and the frame in its plane."""
+    from corojax import assembly
+
+    model, path, uv, k, peak = _lee_frame_path(10, ds=2.0, steps=45)
+    lam = np.asarray(path.load_factor)
+    assert bool(np.all(np.asarray(path.converged)))
+    print(f"\nLee's frame, 10 elements per member: limit load {peak:.4f} at (u, v) = {np.round(uv[k], 2).tolist()}, "
+          f"second limit point {lam.min():.4f}")
+    np.testing.assert_allclose(peak, scenes.LEE_FRAME_LIMIT_LOAD, rtol=1e-2)
+    low = int(np.argmin(lam))
+    assert lam[low] < 0.0 and low < lam.size - 1 and lam[-1] > lam[low]  # a second limit point, passed
+    assert np.all(np.diff(lam[k + 1:low + 1]) < 0)  # between the two limit points the load falls all along
+    v = uv[k:low + 1, 1]
+    assert v[0] < 0.0 and np.any(np.diff(v) > 0) and np.any(np.diff(v) < 0)  # v turns back, then down again
+    assert float(np.abs(np.asarray(path.x[:, :, 2])).max()) < 1e-9
+    f_ref = float(jnp.linalg.norm(assembly.external_force(model, model.q0, 1.0)))
+    norms = jax.jit(jax.vmap(lambda x, q, s: jnp.linalg.norm(assembly.residual(model, x, q, s))))(
+        path.x, path.q, path.load_factor
+    )
+    assert np.all(np.asarray(norms) <= 1e-7 * f_ref * max(1.0, float(np.abs(lam).max()))), np.asarray(norms)
+
+
+@pytest.mark.slow  # three more compiled paths (CI time)
+def test_lee_frame_limit_load_converges_to_the_published_value():
+    """Limit load with 10, 20, 40 elements per member: the error falls about 4x per halving (measured 18.659,
+    18.582, 18.563) and the Richardson extrapolation lands within 0.1 % of 18.55."""
+    peaks = [_lee_frame_path(n, ds=2.0, steps=steps)[-1] for n, steps in ((10, 30), (20, 35), (40, 40))]
+    ratio = (peaks[0] - peaks[1]) / (peaks[1] - peaks[2])
+    extrapolated = peaks[2] + (peaks[2] - peaks[1]) / 3.0
+    print(f"\nLee's frame limit loads {np.round(peaks, 4).tolist()}, error ratio {ratio:.2f}, extrapolated "
+          f"{extrapolated:.4f}")
+    assert peaks[0] > peaks[1] > peaks[2] and 3.0 < ratio < 5.0
+    np.testing.assert_allclose(extrapolated, scenes.LEE_FRAME_LIMIT_LOAD, rtol=1e-3)
+
+
 def test_sparse_and_dense_solvers_give_the_same_equilibrium():
     model = scenes.bend_45(8, load=600.0).build()
     dense = cj.solve_static(model, steps=3, linear_solver=cj.Dense())
