@@ -256,16 +256,13 @@ def test_toggle_frame_arc_length_with_the_second_order_correction(toggle_path):
 def _lee_frame_path(n: int, ds: float, steps: int):
     """Lee's frame with ``n`` elements per member, its arc-length path, the load node's (u, v) displacements
     ``(steps, 2)`` and the limit load: the parabola through the three path points around the first fall of the load
-    factor, in the path's arc coordinate (sum of the translational increments)."""
+    factor, in the path's arc coordinate (the sum of the steps' ``arc_length``: their translational increments)."""
     model = scenes.lee_frame(n).build()
     path = cj.arc_length(model, ds=ds, max_steps=steps)
     lam = np.asarray(path.load_factor)
     node = int(np.flatnonzero(np.asarray(model.force)[:, 1])[0])
     uv = np.asarray(path.x)[:, node, :2] - np.asarray(model.x0)[node, :2]
-    free = np.asarray(model.dofs.free.array)
-    translations = free[free % 6 < 3]
-    flat = np.asarray(path.x).reshape(steps, -1)[:, 3 * (translations // 6) + translations % 6]
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(flat, axis=0), axis=1))])
+    s = np.cumsum(np.asarray(path.arc_length))
     k = int(np.flatnonzero(np.diff(lam) < 0)[0])  # the discrete maximum before the first fall
     c = np.polyfit(s[k - 1:k + 2], lam[k - 1:k + 2], 2)
     return model, path, uv, k, float(c[2] - c[1] ** 2 / (4.0 * c[0]))
