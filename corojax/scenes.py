@@ -24,6 +24,8 @@ __all__ = [
     "toggle_frame",
     "lee_frame",
     "LEE_FRAME_LIMIT_LOAD",
+    "deep_arch",
+    "DEEP_ARCH_LIMIT_LOAD",
     "cantilever_free_vibration",
     "CANTILEVER_BETA_L",
     "flexible_pendulum",
@@ -178,6 +180,42 @@ def lee_frame(n: int = 10, *, length=120.0, section: BeamSection | None = None) 
     sc.fix(column[0], "x y z rx ry")
     sc.fix(far[-1], "x y z rx ry")
     sc.add_load(near[-1], force=(0.0, -EI / L**2, 0.0))
+    return sc
+
+
+# The deep hinged-clamped arch: the limit load P R^2 / EI of DaDeppo and Schmidt (1975), inextensible elastica
+DEEP_ARCH_LIMIT_LOAD = 8.97
+
+
+def deep_arch(n: int = 40, *, radius=100.0, opening=215.0, section: BeamSection | None = None) -> Scene:
+    """DaDeppo and Schmidt's deep circular arch: radius ``R``, ``opening`` degrees (215) symmetric about the y axis,
+    crown at ``(0, R, 0)``, ``n`` equal straight elements along the arc (``n`` even: a node at the crown). The end
+    at ``-x`` is hinged (the in-plane rotation, about z, free; ``x y z rx ry`` held), the end at ``+x`` clamped; a
+    downward force (-y) at the crown, scaled so that the load factor is ``P R^2 / EI``.
+
+    Default section: ``E = 1.5e6``, 2 deep (in plane) by 1 (out of plane), ``BeamSection.rectangle(width=2,
+    height=1)`` with the up vector out of the plane: ``EI = E Iy = 1e6``, ``EA = 3e6`` (``R / r = 173``);
+    ``section``: one section of scalars (``EI = E Iy`` scales the load). Follow the path with
+    :func:`corojax.arc_length`: the load rises to the limit point ``P R^2 / EI ~ 8.97`` (``DEEP_ARCH_LIMIT_LOAD``),
+    with the crown moved down by about 1.15 R and toward the hinge by about 0.6 R, then falls (snap-through).
+
+    Measured (``arc_length``, parabolic peak through the three path points around it): limit load 9.121, 9.009,
+    8.980 with 20, 40, 80 elements (the error falls 3.9x per halving: extrapolated 8.971).
+    """
+    if not isinstance(n, int) or isinstance(n, bool) or n < 2 or n % 2:
+        raise ValueError(f"deep_arch needs an even number of elements (a node at the crown), at least 2, got n={n!r}")
+    if not 0.0 < float(opening) < 360.0:
+        raise ValueError(f"deep_arch opening must lie strictly between 0 and 360 degrees, got {opening!r}")
+    sec = BeamSection.rectangle(E=1.5e6, nu=0.3, width=2.0, height=1.0) if section is None else section
+    R = float(radius)
+    half = math.radians(float(opening)) / 2.0
+    phi = np.linspace(-half, half, n + 1)
+    points = np.stack([R * np.sin(phi), R * np.cos(phi), np.zeros_like(phi)], axis=1)
+    sc = Scene()
+    ids = sc.add_beam_polyline(points, section=sec, up=(0.0, 0.0, 1.0))
+    sc.fix(ids[0], "x y z rx ry")
+    sc.fix(ids[-1])
+    sc.add_load(ids[n // 2], force=(0.0, -1.0 * sec.E * sec.Iy / R**2, 0.0))
     return sc
 
 

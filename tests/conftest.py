@@ -93,6 +93,8 @@ _LONG_FIRST = (
 #   run 100 examples instead of 200.
 #   2026-12-24 (nineteenth session, new): test_statics.py::test_lee_frame_limit_load_converges_to_the_published_value
 #   (three compiled paths; the 10-element limit point and snap-back test stays)
+#   2026-12-25 (twentieth session, new): test_statics.py::test_deep_arch_limit_load_converges_to_the_published_value
+#   (two more compiled paths; the 40-element limit point test stays)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

@@ -262,10 +262,28 @@ def _lee_frame_path(n: int, ds: float, steps: int):
     lam = np.asarray(path.load_factor)
     node = int(np.flatnonzero(np.asarray(model.force)[:, 1])[0])
     uv = np.asarray(path.x)[:, node, :2] - np.asarray(model.x0)[node, :2]
+    k, peak = _first_limit_point(path)
+    return model, path, uv, k, peak
+
+
+def _first_limit_point(path):
+    """``(k, peak)``: the index of the path's discrete maximum before the load factor first falls, and the peak of
+    the parabola through the three path points around it, in the path's arc coordinate (the sum of the steps'
+    ``arc_length``: their translational increments)."""
+    lam = np.asarray(path.load_factor)
     s = np.cumsum(np.asarray(path.arc_length))
-    k = int(np.flatnonzero(np.diff(lam) < 0)[0])  # the discrete maximum before the first fall
+    k = int(np.flatnonzero(np.diff(lam) < 0)[0])
     c = np.polyfit(s[k - 1:k + 2], lam[k - 1:k + 2], 2)
-    return model, path, uv, k, float(c[2] - c[1] ** 2 / (4.0 * c[0]))
+    return k, float(c[2] - c[1] ** 2 / (4.0 * c[0]))
+
+
+def _path_residual_norms(model, path):
+    """``|r|`` at every path point (vmapped residual)."""
+    from corojax import assembly
+
+    return np.asarray(jax.jit(jax.vmap(lambda x, q, s: jnp.linalg.norm(assembly.residual(model, x, q, s))))(
+        path.x, path.q, path.load_factor
+    ))
 
 
 def test_lee_frame_limit_point_and_snap_back():
@@ -288,10 +306,8 @@ def test_lee_frame_limit_point_and_snap_back():
     assert v[0] < 0.0 and np.any(np.diff(v) > 0) and np.any(np.diff(v) < 0)  # v turns back, then down again
     assert float(np.abs(np.asarray(path.x[:, :, 2])).max()) < 1e-9
     f_ref = float(jnp.linalg.norm(assembly.external_force(model, model.q0, 1.0)))
-    norms = jax.jit(jax.vmap(lambda x, q, s: jnp.linalg.norm(assembly.residual(model, x, q, s))))(
-        path.x, path.q, path.load_factor
-    )
-    assert np.all(np.asarray(norms) <= 1e-7 * f_ref * max(1.0, float(np.abs(lam).max()))), np.asarray(norms)
+    norms = _path_residual_norms(model, path)
+    assert np.all(norms <= 1e-7 * f_ref * max(1.0, float(np.abs(lam).max()))), norms
 
 
 @pytest.mark.slow  # three more compiled paths (CI time)
@@ -305,6 +321,55 @@ def test_lee_frame_limit_load_converges_to_the_published_value():
           f"{extrapolated:.4f}")
     assert peaks[0] > peaks[1] > peaks[2] and 3.0 < ratio < 5.0
     np.testing.assert_allclose(extrapolated, scenes.LEE_FRAME_LIMIT_LOAD, rtol=1e-3)
+
+
+def _deep_arch_path(n: int, steps: int):
+    """DaDeppo and Schmidt's deep arch with ``n`` elements: its arc-length path (``ds = 10``), the crown's (u, v)
+    displacements over ``R`` ``(steps, 2)``, and :func:`_first_limit_point`."""
+    model = scenes.deep_arch(n).build()
+    path = cj.arc_length(model, ds=10.0, max_steps=steps)
+    crown = n // 2
+    uv = (np.asarray(path.x)[:, crown, :2] - np.asarray(model.x0)[crown, :2]) / 100.0
+    return model, path, uv, *_first_limit_point(path)
+
+
+def test_deep_arch_limit_load_and_asymmetric_snap_through():
+    """The deep hinged-clamped arch (40 elements) by arc length: the limit load within 1 % of DaDeppo and Schmidt's
+    P R^2 / EI = 8.97 (measured 9.009; the mesh convergence is the slow test below) in the asymmetric mode (the crown
+    far down and toward the hinge), the load falling after it, every path point an equilibrium, the arch in its
+    plane."""
+    from corojax import assembly
+
+    for bad in (7, 0):
+        with pytest.raises(ValueError, match="even number of elements"):
+            scenes.deep_arch(bad)
+    with pytest.raises(ValueError, match="opening"):
+        scenes.deep_arch(4, opening=360.0)
+    model, path, uv, k, peak = _deep_arch_path(40, steps=24)
+    lam = np.asarray(path.load_factor)
+    assert bool(np.all(np.asarray(path.converged)))
+    print(f"\ndeep arch, 40 elements: limit load {peak:.4f}, crown (u, v) / R {np.round(uv[k], 4).tolist()} there")
+    np.testing.assert_allclose(peak, scenes.DEEP_ARCH_LIMIT_LOAD, rtol=1e-2)
+    # DaDeppo and Schmidt's curves peak with the crown about 1.19 R down and 0.61 R toward the hinge (read off a plot)
+    assert -1.3 < uv[k, 1] < -1.0 and -0.7 < uv[k, 0] < -0.5, uv[k]
+    assert lam.size - k >= 4 and np.all(np.diff(lam[k + 1:]) < 0)  # past the limit point the load falls
+    assert float(np.abs(np.asarray(path.x[:, :, 2])).max()) < 1e-9
+    f_ref = float(jnp.linalg.norm(assembly.external_force(model, model.q0, 1.0)))
+    norms = _path_residual_norms(model, path)
+    assert np.all(norms <= 1e-7 * f_ref * float(np.abs(lam).max())), norms
+
+
+@pytest.mark.slow  # two more compiled paths (CI time)
+def test_deep_arch_limit_load_converges_to_the_published_value():
+    """Limit load with 20, 40, 80 elements: the error falls about 4x per halving (measured 9.121, 9.009, 8.980) and
+    the Richardson extrapolation lands within 0.1 % of 8.97."""
+    peaks = [_deep_arch_path(n, steps=steps)[-1] for n, steps in ((20, 21), (40, 22), (80, 25))]
+    ratio = (peaks[0] - peaks[1]) / (peaks[1] - peaks[2])
+    extrapolated = peaks[2] + (peaks[2] - peaks[1]) / 3.0
+    print(f"\ndeep arch limit loads {np.round(peaks, 4).tolist()}, error ratio {ratio:.2f}, extrapolated "
+          f"{extrapolated:.4f}")
+    assert peaks[0] > peaks[1] > peaks[2] and 3.0 < ratio < 5.0
+    np.testing.assert_allclose(extrapolated, scenes.DEEP_ARCH_LIMIT_LOAD, rtol=1e-3)
 
 
 def test_sparse_and_dense_solvers_give_the_same_equilibrium():
