@@ -13,6 +13,8 @@ Cases (those the imported corojax supports):
 - ``bend_45_dense``: the bend with density 1 (a static solve must not build a mass: the same program);
 - ``bend_45_crf_K_GH``: the CRF tangent with the optional ``K_GH`` term (``geometric_H=True``, a static choice:
   compiled only when asked for);
+- ``bend_45_follower``: the bend's tip load as a follower load (``Scene.add_follower_load``: only scenes with
+  follower loads compile them, so ``bend_45`` keeps its program);
 - ``bend_45_gravity``: density 1 and gravity (``gravity`` is an array leaf, differentiable even when zero, so the
   weight is in every static program: this case shows that it is the same program as ``bend_45``);
 - ``weight_alone``: the nodal weights by themselves (their share of a static program);
@@ -88,6 +90,18 @@ def cases():
     if "geometric_H" in getattr(cj.CRFTangent, "__dataclass_fields__", {}):
         out.append(("bend_45_crf_K_GH", lambda: cj.scenes.bend_45(n=8).build(),
                     lambda m: cj.solve_static(m, steps=4, tangent=cj.CRFTangent(geometric_H=True), throw=False).x))
+
+    if hasattr(cj.Scene, "add_follower_load"):
+
+        def follower_bend():
+            sc = cj.scenes.bend_45(n=8)
+            (node, force, _), = sc._loads
+            sc._loads.clear()
+            sc.add_follower_load(node, force=force)
+            return sc.build()
+
+        # the tip load turning with the tip: the follower force and its load stiffness in the program
+        out.append(("bend_45_follower", follower_bend, lambda m: cj.solve_static(m, steps=4, throw=False).x))
 
     def heavy_bend():
         sc = cj.scenes.bend_45(n=8)

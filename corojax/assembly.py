@@ -254,12 +254,19 @@ def solid_weight(model: Model) -> Float[Array, "nodes 3"]:
 
 
 def external_force(model: Model, q: Quaternions, load_factor, gravity_factor=None) -> Float[Array, " dofs"]:
-    """Dead loads on all dofs: world forces, world moments rotated into node frames, scaled by ``load_factor``,
-    plus the weight scaled by ``gravity_factor`` (default: the load factor, as in statics)."""
+    """Applied loads on all dofs: dead world forces, dead world moments rotated into node frames and the follower
+    loads (``model.followers``: ``R(q) f_n`` world forces, node-axis moments), scaled by ``load_factor``, plus the
+    weight scaled by ``gravity_factor`` (default: the load factor, as in statics)."""
     gravity_factor = load_factor if gravity_factor is None else gravity_factor
     m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
     force = load_factor * model.force + gravity_factor * weight(model)
-    return jnp.concatenate([force, load_factor * m_node], axis=1).reshape(-1)
+    loads = jnp.concatenate([force, load_factor * m_node], axis=1)
+    if model.followers is not None:
+        fl = model.followers
+        nodes = fl.nodes.array
+        f_world = jax.vmap(rot.quat_rotate)(q[nodes], fl.force)
+        loads = loads.at[nodes].add(load_factor * jnp.concatenate([f_world, fl.moment], axis=1))
+    return loads.reshape(-1)
 
 
 def residual(model: Model, x: Positions, q: Quaternions, load_factor) -> Float[Array, " free"]:
@@ -318,7 +325,30 @@ def _tangent_values(model: Model, x, q, load_factor, Ke, tangent: AbstractTangen
     m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
     K_load = -load_factor * jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)
     load_map = _slot_map(K_load.size, d.node_rot_entries.array, d.node_rot_slots.array, nnz)
-    return values + slot_sum(K_load.reshape(-1), load_map, nnz)
+    values = values + slot_sum(K_load.reshape(-1), load_map, nnz)
+    if model.followers is not None:
+        # -d(lam R f_n)/d(dphi) = lam R [f_n]x (R exp(dphi) f_n = R f_n - R [f_n]x dphi): translational rows, rotational
+        # columns of each loaded node; its follower moment is constant in node axes (no stiffness)
+        fl = model.followers
+        R = jax.vmap(rot.quat_to_matrix)(q[fl.nodes.array])
+        K_follow = load_factor * jnp.einsum("kij,kjl->kil", R, jax.vmap(rot.skew)(fl.force))  # (k, 3, 3)
+        values = values + slot_sum(K_follow.reshape(-1), _follower_slot_map(d, fl.nodes.array, nnz), nnz)
+    return values
+
+
+def _follower_slot_map(dofs, nodes: np.ndarray, nnz: int) -> np.ndarray:
+    """``(9 k,)`` slot of each entry ``(a, b)`` of the (translation a, rotation b) block of every follower-loaded node
+    (row-major per node); ``nnz`` (dropped) where the row or the column is fixed. NumPy at trace time."""
+    entries = np.asarray(dofs.node_entries.array)
+    slots = np.asarray(dofs.node_slots.array)
+    order = np.argsort(entries, kind="stable")
+    sorted_entries = entries[order]
+    want = (36 * np.asarray(nodes)[:, None, None] + 6 * np.arange(3)[None, :, None] + 3 + np.arange(3)[None, None, :])
+    want = want.reshape(-1)
+    if sorted_entries.size == 0:
+        return np.full(want.shape, nnz, dtype=np.int64)
+    pos = np.minimum(np.searchsorted(sorted_entries, want), sorted_entries.size - 1)
+    return np.where(sorted_entries[pos] == want, slots[order][pos], nnz).astype(np.int64)
 
 
 def _slot_map(size: int, entries: np.ndarray, slots: np.ndarray, nnz: int) -> np.ndarray:

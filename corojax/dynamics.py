@@ -1142,11 +1142,27 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
         ref, sec = model.beams.reference, model.beams.section
         rest_e = assembly.beam_rest(model)
 
-    def node_rows(x0, q0, x1, q1, m, J, F, Mw, s, h):
+    follow = model.followers is not None
+    if follow:  # follower loads per node (node axes), zero elsewhere; only scenes that have them trace these terms
+        fl = model.followers
+        follower_force = jnp.zeros_like(model.force).at[fl.nodes.array].set(fl.force)
+        follower_moment = jnp.zeros_like(model.moment).at[fl.nodes.array].set(fl.moment)
+    else:
+        follower_force = follower_moment = jnp.zeros_like(model.force)
+
+    def node_rows(x0, q0, x1, q1, m, J, F, Mw, Ff, Mf, s, h):
         """One node: its rigid-body inertia and the applied loads (world force ``F``, world moment ``Mw`` at load
-        factor ``s``, weight included in ``F``)."""
+        factor ``s``, weight included in ``F``; follower force ``Ff`` and moment ``Mf`` in node axes)."""
         kinetic = lambda xm, qm, vm, wm: _node_kinetic(m, J, vm[0], wm[0])  # noqa: E731
-        force = lambda xm, qm: jnp.concatenate([F, rot.quat_rotate(rot.quat_conj(qm[0]), s * Mw)])[None]  # noqa: E731
+
+        def force(xm, qm):
+            f = F
+            moment = rot.quat_rotate(rot.quat_conj(qm[0]), s * Mw)
+            if follow:
+                f = f + s * rot.quat_rotate(qm[0], Ff)
+                moment = moment + s * Mf
+            return jnp.concatenate([f, moment])[None]
+
         return tuple(r[0] for r in _midpoint_rows(kinetic, force, x0[None], q0[None], x1[None], q1[None], h))
 
     def element_rows(x0, q0, x1, q1, r, sc, rest, h):
@@ -1200,12 +1216,13 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
 
     def node_args(start, x, q, t_m):
         s = load(t_m)
-        return (start.x, start.q, x, q, m_node, J_node, s * model.force + weight, model.moment, s)
+        return (start.x, start.q, x, q, m_node, J_node, s * model.force + weight, model.moment, follower_force,
+                follower_moment, s)
 
     def all_rows(start, x, q, h, t_m):
         """Assembled ``(n, 6)`` rows for step n, step n+1 and the forcing norm."""
         args = node_args(start, x, q, t_m)
-        r0, r1, wf = jax.vmap(node_rows, in_axes=(0,) * 8 + (None, None))(*args, h)
+        r0, r1, wf = jax.vmap(node_rows, in_axes=(0,) * 10 + (None, None))(*args, h)
         scale = jnp.linalg.norm(wf)
         if elements:
             e0, e1, ef = jax.vmap(element_rows, in_axes=(0,) * 7 + (None,))(
@@ -1235,7 +1252,7 @@ def _midpoint_run(mp: Midpoint, model: Model, physics: _Physics, load, dt, n_sav
 
             return jax.jacfwd(f)(jnp.zeros((6,), dtype))
 
-        Kn = jax.vmap(node_jac, in_axes=(0,) * 8 + (None,))(*args)
+        Kn = jax.vmap(node_jac, in_axes=(0,) * 10 + (None,))(*args)
         values = jnp.zeros((nnz,), dtype).at[d.node_slots.array].add(Kn.reshape(-1)[d.node_entries.array])
         if elements:
 

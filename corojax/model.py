@@ -18,7 +18,9 @@ from .elements.solid import AbstractSolid
 from .linalg import SparsityPattern
 from .sections import BeamSection, Material
 
-__all__ = ["StaticArray", "BeamGroup", "SolidGroup", "TieGroup", "DofMap", "Model", "DOF_NAMES", "KINEMATICS"]
+__all__ = [
+    "StaticArray", "BeamGroup", "SolidGroup", "TieGroup", "FollowerLoads", "DofMap", "Model", "DOF_NAMES", "KINEMATICS",
+]
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 KINEMATICS = ("corotational", "linear")  # Scene.build(kinematics=...)
@@ -111,6 +113,24 @@ class TieGroup(eqx.Module):
         return self.nodes.array.shape[0]
 
 
+class FollowerLoads(eqx.Module):
+    """Follower nodal loads (``Scene.add_follower_load``): forces and moments that turn with their nodes.
+
+    **Fields:**
+    - ``nodes``: static ``(k,)`` ids of the loaded (rotational) nodes, each once.
+    - ``force``: ``(k, 3)`` force in node axes at load factor 1; in world axes ``R(q) force`` at a state ``q``.
+    - ``moment``: ``(k, 3)`` moment in node axes at load factor 1 (constant there).
+    """
+
+    nodes: StaticArray = eqx.field(static=True)
+    force: Float[Array, "k 3"]
+    moment: Float[Array, "k 3"]
+
+    @property
+    def count(self) -> int:
+        return self.nodes.array.shape[0]
+
+
 class DofMap(eqx.Module):
     """Static numbering of the degrees of freedom.
 
@@ -179,6 +199,8 @@ class Model(eqx.Module):
     - ``v0``: ``(n_nodes, 3)`` initial velocities (world axes), ``w0``: ``(n_nodes, 3)`` initial angular
       velocities (node axes), from ``Scene.set_velocity`` (zero by default).
     - ``ties``: :class:`TieGroup` or ``None`` (``Scene.tie``: point nodes tied rigidly to rotational nodes).
+    - ``followers``: :class:`FollowerLoads` or ``None`` (``Scene.add_follower_load``: loads that turn with their
+      nodes, scaled by the load factor like ``force`` and ``moment``; ``None``: nothing of them is compiled).
     - ``dofs``: :class:`DofMap` (static numbering, eliminated supports, sparsity pattern).
     - ``length_scale``: characteristic length (diagonal of the bounding box), used by tolerances.
     - ``kinematics``: static, ``"corotational"`` (default) or ``"linear"`` (``Scene.build(kinematics=...)``): the
@@ -202,6 +224,7 @@ class Model(eqx.Module):
     solids: tuple[SolidGroup, ...] = ()
     ties: TieGroup | None = None
     kinematics: str = eqx.field(static=True, default="corotational")
+    followers: FollowerLoads | None = None
 
     @property
     def n_nodes(self) -> int:

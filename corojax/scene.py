@@ -16,12 +16,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from . import rotations as rot
 from . import validation
 from .elements import beam as beam_element
 from .elements.hexa import Hexa8, Hexa20
 from .elements.solid import AbstractSolid
 from .elements.tetra import Tetra4, Tetra10
-from .model import DOF_NAMES, KINEMATICS, BeamGroup, DofMap, Model, SolidGroup, StaticArray, TieGroup
+from .model import DOF_NAMES, KINEMATICS, BeamGroup, DofMap, FollowerLoads, Model, SolidGroup, StaticArray, TieGroup
 from .sections import INERTIA_FIELDS, BeamSection, Material
 
 __all__ = ["Scene"]
@@ -111,6 +112,7 @@ class Scene:
         self._n_beams = 0
         self._fixed: dict[int, set[int]] = {}
         self._loads: list[tuple[int, object, object]] = []
+        self._followers: list[tuple[int, object, object]] = []  # (node, force, moment): world axes at rest
         self._gravity: list = []
         self._masses: list[tuple[int, object, object]] = []  # (node, mass, inertia (3, 3) node axes)
         self._velocities: dict[int, tuple[object, object]] = {}  # node -> (v world, w node axes)
@@ -298,6 +300,25 @@ class Scene:
             self._no_rotation(moment, node, "add_load: a moment")
         self._loads.append(
             (node, _vector(force, 3, f"force on node {node}"), _vector(moment, 3, f"moment on node {node}"))
+        )
+
+    def add_follower_load(self, node: int, force=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0.0)) -> None:
+        """Follower nodal force and moment, scaled by the load factor, that turn with the node (a pressure, a
+        thrust, a torque motor): given in world axes at rest, they are carried by the node's rotation from rest, so
+        at a state where the node has turned by ``R(q) R(q0)^T`` the world force is ``R(q) R(q0)^T force`` and the
+        moment is constant in the node's axes. Rotational nodes only (a point node has no axes).
+
+        Follower loads do no work along a potential: the tangent gains the non-symmetric load stiffness
+        ``lam R(q) [f_n]x`` (translational rows, rotational columns of the node; ``f_n`` the force in node axes),
+        so use a non-symmetric linear solver (the default ones are). Only scenes with follower loads compile them.
+        """
+        node = self._node_id(node, "add_follower_load")
+        if self.is_point(node):
+            raise ValueError(f"add_follower_load on node {node}, a point node (3 translational dofs): a follower load "
+                             "turns with the node's axes; use a rotational node (or add_load for a dead force)")
+        self._followers.append(
+            (node, _vector(force, 3, f"follower force on node {node}"),
+             _vector(moment, 3, f"follower moment on node {node}"))
         )
 
     def add_gravity(self, g=(0.0, 0.0, -9.81)) -> None:
@@ -577,6 +598,7 @@ class Scene:
             solids=solids,
             ties=ties,
             kinematics=kinematics,
+            followers=self._build_followers(Q, dtype),
         )
 
     def _input_dtypes(self):
@@ -591,6 +613,9 @@ class Scene:
             e0 += conn.shape[0]
         for node, f, m in self._loads:
             yield from ((f"force on node {node}", jnp.result_type(f)), (f"moment on node {node}", jnp.result_type(m)))
+        for node, f, m in self._followers:
+            yield from ((f"follower force on node {node}", jnp.result_type(f)),
+                        (f"follower moment on node {node}", jnp.result_type(m)))
         yield from (("gravity", jnp.result_type(g)) for g in self._gravity)
         for node, m, J in self._masses:
             yield from ((f"mass at node {node}", jnp.result_type(m)), (f"inertia at node {node}", jnp.result_type(J)))
@@ -636,6 +661,26 @@ class Scene:
             force = force.at[node].add(jnp.asarray(f, dtype))
             moment = moment.at[node].add(jnp.asarray(m, dtype))
         return force, moment
+
+    def _build_followers(self, Q, dtype) -> FollowerLoads | None:
+        """The follower loads summed per node and taken into the nodes' rest axes, ``R(q0)^T f``; None without."""
+        if not self._followers:
+            return None
+        nodes = np.unique([node for node, _, _ in self._followers])
+        row = {int(node): k for k, node in enumerate(nodes)}
+        world_np = np.zeros((nodes.size, 2, 3))
+        traced = []
+        for node, f, m in self._followers:
+            if isinstance(f, np.ndarray) and isinstance(m, np.ndarray):
+                world_np[row[node]] += (f, m)
+            else:
+                traced.append((node, f, m))
+        world = jnp.asarray(world_np, dtype)
+        for node, f, m in traced:
+            world = world.at[row[node]].add(jnp.stack([jnp.asarray(f, dtype), jnp.asarray(m, dtype)]))
+        to_node = jax.vmap(jax.vmap(lambda qi, v: rot.quat_rotate(rot.quat_conj(qi), v), in_axes=(None, 0)))
+        local = to_node(Q[nodes], world)
+        return FollowerLoads(nodes=StaticArray(nodes.astype(np.int64)), force=local[:, 0], moment=local[:, 1])
 
     def _build_beams(self, X, Q, Xc, dtype, frame_hint: str) -> BeamGroup:
         conn = np.concatenate([c for c, _, _ in self._beam_blocks]).astype(np.int64)

@@ -57,6 +57,9 @@ dofs = "all"
 [[loads]]                              # dead nodal force and moment, world axes, scaled by the load factor
 node = "left[-1]"
 force = [1.0e3, 0.0, 0.0]
+[[follower_loads]]                     # force and moment that turn with the node (world axes at rest)
+node = "left[-1]"
+force = [0.0, 0.0, -1.0e2]
 [[masses]]                             # point mass and optional inertia (3 principal moments or 3x3, node axes)
 [[velocities]]                         # initial v (world) and w (node axes) of a node
 [rigid_velocity]                       # velocity, angular_velocity, center: a rigid initial motion of all nodes
@@ -107,7 +110,7 @@ ANALYSES = {
     "dynamic": {"t_end", "dt", "alpha", "mass", "damping", "save_every", "tol", "max_iterations"},
 }
 _TOP = {"title", "gravity", "sections", "materials", "nodes", "lines", "polylines", "arcs", "beams", "solids", "ties",
-        "supports", "loads", "masses", "velocities", "rigid_velocity", "analysis"}
+        "supports", "loads", "follower_loads", "masses", "velocities", "rigid_velocity", "analysis"}
 _KEYS = {
     "nodes": ({"x"}, {"name", "q", "point"}),
     "lines": ({"start", "end", "section"}, {"name", "n", "up"}),
@@ -118,6 +121,7 @@ _KEYS = {
     "ties": ({"node", "points"}, {"stiffness"}),
     "supports": (set(), {"node", "nodes", "dofs"}),
     "loads": ({"node"}, {"force", "moment"}),
+    "follower_loads": ({"node"}, {"force", "moment"}),
     "masses": ({"node", "mass"}, {"inertia"}),
     "velocities": ({"node"}, {"v", "w"}),
     "rigid_velocity": (set(), {"velocity", "angular_velocity", "center"}),
@@ -307,6 +311,12 @@ class _Reader:
                 sc.fix(self.ref(r, where), t.get("dofs", "all"))
         for where, t in self.items("loads"):
             sc.add_load(self.ref(t["node"], where), force=t.get("force", (0.0, 0.0, 0.0)), moment=t.get("moment", (0.0, 0.0, 0.0)))
+        for where, t in self.items("follower_loads"):
+            try:
+                sc.add_follower_load(self.ref(t["node"], where), force=t.get("force", (0.0, 0.0, 0.0)),
+                                     moment=t.get("moment", (0.0, 0.0, 0.0)))
+            except ValueError as err:
+                raise ValueError(f"{where}: {err}") from None
         if "gravity" in data:
             sc.add_gravity(data["gravity"])
         for where, t in self.items("masses"):
@@ -551,6 +561,9 @@ def dumps(scene, analysis: dict | None = None) -> str:
     for node, f, m in scene._loads:
         lines += ["", "[[loads]]", f"node = {node}", f"force = {_value(_concrete(f, 'force'))}",
                   f"moment = {_value(_concrete(m, 'moment'))}"]
+    for node, f, m in scene._followers:
+        lines += ["", "[[follower_loads]]", f"node = {node}", f"force = {_value(_concrete(f, 'follower force'))}",
+                  f"moment = {_value(_concrete(m, 'follower moment'))}"]
     for node, mass, J in scene._masses:
         lines += ["", "[[masses]]", f"node = {node}", f"mass = {_value(float(_concrete(mass, 'mass')))}",
                   f"inertia = {_value(_concrete(J, 'inertia'))}"]

@@ -327,6 +327,8 @@ def invalid_values(model, dynamics: bool = False) -> Bool[Array, ""]:
     range, non-positive tie stiffnesses; with ``dynamics``, also non-finite initial velocities and negative or
     non-finite point masses. Evaluated inside compiled code."""
     leaves = [model.x0, model.q0, model.force, model.moment, model.gravity]
+    if model.followers is not None:
+        leaves += [model.followers.force, model.followers.moment]
     bad = jnp.zeros((), bool)
     for leaf in leaves:
         bad = bad | ~jnp.all(jnp.isfinite(leaf))

@@ -95,6 +95,9 @@ _LONG_FIRST = (
 #   (three compiled paths; the 10-element limit point and snap-back test stays)
 #   2026-12-25 (twentieth session, new): test_statics.py::test_deep_arch_limit_load_converges_to_the_published_value
 #   (two more compiled paths; the 40-element limit point test stays)
+#   2026-12-25 (twentieth session, new): test_follower_loads.py::test_midpoint_follows_the_follower_load_like_hht
+#   (a ~45 s Midpoint compile; the HHT energy-balance test of the same motion stays)
+#   and ::test_gradient_with_respect_to_a_follower_force_matches_central_differences (a jit(grad) of its own)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth
