@@ -315,12 +315,18 @@ def test_lee_frame_limit_load_converges_to_the_published_value():
     """Limit load with 10, 20, 40 elements per member: the error falls about 4x per halving (measured 18.659,
     18.582, 18.563) and the Richardson extrapolation lands within 0.1 % of 18.55."""
     peaks = [_lee_frame_path(n, ds=2.0, steps=steps)[-1] for n, steps in ((10, 30), (20, 35), (40, 40))]
+    _assert_second_order_convergence_to(peaks, scenes.LEE_FRAME_LIMIT_LOAD, "Lee's frame")
+
+
+def _assert_second_order_convergence_to(peaks, published: float, what: str):
+    """Limit loads on meshes halved twice: they fall monotonically, the error ratio is about 4 and the Richardson
+    extrapolation lands within 0.1 % of the published value."""
     ratio = (peaks[0] - peaks[1]) / (peaks[1] - peaks[2])
     extrapolated = peaks[2] + (peaks[2] - peaks[1]) / 3.0
-    print(f"\nLee's frame limit loads {np.round(peaks, 4).tolist()}, error ratio {ratio:.2f}, extrapolated "
+    print(f"\n{what} limit loads {np.round(peaks, 4).tolist()}, error ratio {ratio:.2f}, extrapolated "
           f"{extrapolated:.4f}")
     assert peaks[0] > peaks[1] > peaks[2] and 3.0 < ratio < 5.0
-    np.testing.assert_allclose(extrapolated, scenes.LEE_FRAME_LIMIT_LOAD, rtol=1e-3)
+    np.testing.assert_allclose(extrapolated, published, rtol=1e-3)
 
 
 def _deep_arch_path(n: int, steps: int):
@@ -364,12 +370,7 @@ def test_deep_arch_limit_load_converges_to_the_published_value():
     """Limit load with 20, 40, 80 elements: the error falls about 4x per halving (measured 9.121, 9.009, 8.980) and
     the Richardson extrapolation lands within 0.1 % of 8.97."""
     peaks = [_deep_arch_path(n, steps=steps)[-1] for n, steps in ((20, 21), (40, 22), (80, 25))]
-    ratio = (peaks[0] - peaks[1]) / (peaks[1] - peaks[2])
-    extrapolated = peaks[2] + (peaks[2] - peaks[1]) / 3.0
-    print(f"\ndeep arch limit loads {np.round(peaks, 4).tolist()}, error ratio {ratio:.2f}, extrapolated "
-          f"{extrapolated:.4f}")
-    assert peaks[0] > peaks[1] > peaks[2] and 3.0 < ratio < 5.0
-    np.testing.assert_allclose(extrapolated, scenes.DEEP_ARCH_LIMIT_LOAD, rtol=1e-3)
+    _assert_second_order_convergence_to(peaks, scenes.DEEP_ARCH_LIMIT_LOAD, "deep arch")
 
 
 def test_sparse_and_dense_solvers_give_the_same_equilibrium():
