@@ -26,6 +26,8 @@ __all__ = [
     "LEE_FRAME_LIMIT_LOAD",
     "deep_arch",
     "DEEP_ARCH_LIMIT_LOAD",
+    "beck_column",
+    "BECK_FLUTTER_LOAD",
     "cantilever_free_vibration",
     "CANTILEVER_BETA_L",
     "flexible_pendulum",
@@ -216,6 +218,40 @@ def deep_arch(n: int = 40, *, radius=100.0, opening=215.0, section: BeamSection 
     sc.fix(ids[0], "x y z rx ry")
     sc.fix(ids[-1])
     sc.add_load(ids[n // 2], force=(0.0, -1.0 * sec.E * sec.Iy / R**2, 0.0))
+    return sc
+
+
+# Beck's column: the flutter load P L^2 / EI of a clamped-free column under a tangential follower force (Beck 1952)
+BECK_FLUTTER_LOAD = 20.05
+
+
+def beck_column(n: int = 20, *, length=1.0, section: BeamSection | None = None) -> Scene:
+    """Beck's column: clamped at the origin, free top at ``(0, 0, L)``, a compressive follower force at the top that
+    stays tangent to the column (``Scene.add_follower_load``), scaled so that the load factor is ``P L^2 / EI``. The
+    straight column never buckles statically (a dead load would at ``pi^2 / 4``): its first two bending frequencies
+    approach each other and merge into a complex pair, flutter, at ``P L^2 / EI = 20.05`` (``BECK_FLUTTER_LOAD``;
+    Beck 1952, for an inextensible column without rotary inertia). Find it from the eigenvalues of ``M^-1 K`` at the
+    loaded equilibrium (``K`` the tangent with the follower load stiffness, non-symmetric).
+
+    Default section: 0.05 along x (the flutter plane: ``EI = E Iz``, ``up = (1, 0, 0)``) by 0.1 along y (4x stiffer),
+    ``E = 1e7``, density 1000, made as Beck's model: 1000x the rectangle's area (nearly inextensible) and no rotary
+    inertia of the bending (``rho_Iy = rho_Iz = 0``; ``rho_A`` that of the rectangle). ``section``: one section of
+    scalars (``E Iz`` scales the load).
+
+    Measured (``tests/test_follower_loads.py``, consistent mass): flutter at 20.386, 20.135, 20.072 with 10, 20, 40
+    elements (the error falls 4x per halving: extrapolated 20.051).
+    """
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"beck_column needs at least 1 element, got n={n!r}")
+    if section is None:
+        r = BeamSection.rectangle(E=1.0e7, nu=0.3, width=0.1, height=0.05, density=1000.0)
+        section = BeamSection(E=r.E, G=r.G, A=1e3 * r.A, Iy=r.Iy, Iz=r.Iz, J=r.J, density=r.density)
+        section = section.with_inertia(rho_A=r.density * r.A, rho_Iy=0.0, rho_Iz=0.0)
+    L = float(length)
+    sc = Scene()
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [0.0, 0.0, L], n=n, section=section, up=(1.0, 0.0, 0.0))
+    sc.fix(ids[0])
+    sc.add_follower_load(ids[-1], force=(0.0, 0.0, -1.0 * section.E * section.Iz / L**2))
     return sc
 
 

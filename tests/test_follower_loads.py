@@ -232,3 +232,61 @@ def test_gradient_with_respect_to_a_follower_force_matches_central_differences()
     h = 1e-3 * P0
     central = float((f(P0 + h) - f(P0 - h)) / (2.0 * h))
     np.testing.assert_allclose(grad, central, rtol=1e-5)
+
+
+def _beck_flutter_load(n: int, bisections: int = 14) -> tuple[float, np.ndarray, np.ndarray]:
+    """``scenes.beck_column(n)``: the load factor ``P L^2 / EI`` where ``M^-1 K`` at the loaded equilibrium (consistent
+    mass, ExactTangent with the follower load stiffness) first has a complex pair, bisected in [15, 25]; and the
+    eigenvalues (omega^2, sorted by size) at 0 and at 10."""
+    import equinox as eqx
+    from corojax.dynamics import mass_matrix_values
+
+    model = scenes.beck_column(n).build()
+
+    @jax.jit
+    def matrices(factor):
+        m = eqx.tree_at(lambda m: m.followers.force, model, factor * model.followers.force)
+        res = cj.solve_static(m, steps=1, throw=False)
+        K = assembly.tangent_values(m, res.x, res.q, jnp.asarray(1.0), cj.ExactTangent())
+        return K, mass_matrix_values(m, cj.ConsistentMass(), res.x, res.q), res.success
+
+    def omega2(factor):
+        K, M, ok = matrices(jnp.asarray(factor))
+        assert bool(ok)
+        w = np.linalg.eigvals(np.linalg.solve(_dense(model, M), _dense(model, K)))
+        return w[np.argsort(np.abs(w))]
+
+    def flutters(factor):
+        w = omega2(factor)
+        return bool(np.any(np.abs(w.imag) > 1e-6 * np.abs(w)))
+
+    lo, hi = 15.0, 25.0
+    assert not flutters(lo) and flutters(hi)
+    for _ in range(bisections):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if flutters(mid) else (mid, hi)
+    return 0.5 * (lo + hi), omega2(0.0), omega2(10.0)
+
+
+def test_beck_column_flutters_at_the_published_load():
+    """Beck's column (20 elements): no static buckling past Euler's pi^2 / 4 (at P L^2 / EI = 10 every omega^2 is
+    real and positive, the lowest risen from its unloaded value), and flutter, the first two bending frequencies
+    merging into a complex pair, within 1 % of Beck's 20.05 (measured 20.135; the mesh convergence is the slow test
+    below)."""
+    load, unloaded, loaded = _beck_flutter_load(20)
+    print(f"\nBeck's column, 20 elements: flutter at P L^2 / EI = {load:.4f}")
+    np.testing.assert_allclose(load, scenes.BECK_FLUTTER_LOAD, rtol=1e-2)
+    assert np.all(np.abs(loaded.imag) == 0.0) and np.all(loaded.real > 0.0)
+    assert loaded.real[0] > 1.5 * unloaded.real[0]
+
+
+@pytest.mark.slow  # two more compiled programs (CI time)
+def test_beck_column_flutter_load_converges_to_the_published_value():
+    """Flutter load with 10, 20, 40 elements: the error falls about 4x per halving (measured 20.386, 20.135, 20.072)
+    and the Richardson extrapolation lands within 0.1 % of 20.05 (20.051)."""
+    loads = [_beck_flutter_load(n, bisections=16)[0] for n in (10, 20, 40)]
+    ratio = (loads[0] - loads[1]) / (loads[1] - loads[2])
+    extrapolated = loads[2] + (loads[2] - loads[1]) / 3.0
+    print(f"\nBeck's column flutter loads {np.round(loads, 4).tolist()}, ratio {ratio:.2f}, extrapolated {extrapolated:.4f}")
+    assert loads[0] > loads[1] > loads[2] and 3.0 < ratio < 5.0
+    np.testing.assert_allclose(extrapolated, scenes.BECK_FLUTTER_LOAD, rtol=1e-3)
