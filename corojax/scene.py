@@ -84,6 +84,29 @@ def _stack_blocks(blocks: list, dtype) -> Array:
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
+def _sum_nodal_loads(loads, nodes: np.ndarray, dtype):
+    """``(force, moment)``, each ``(len(nodes), 3)``: the ``(node, force, moment)`` entries of ``loads`` summed per
+    row of ``nodes`` (every entry's node must be among them), in NumPy for concrete values and with one ``.at[].add``
+    per traced entry."""
+    row = np.full(int(nodes.max()) + 1, -1, dtype=np.int64)
+    row[nodes] = np.arange(nodes.size)
+    force_np = np.zeros((nodes.size, 3))
+    moment_np = np.zeros((nodes.size, 3))
+    traced = []
+    for node, f, m in loads:
+        if isinstance(f, np.ndarray) and isinstance(m, np.ndarray):
+            force_np[row[node]] += f
+            moment_np[row[node]] += m
+        else:
+            traced.append((row[node], f, m))
+    force = jnp.asarray(force_np, dtype)
+    moment = jnp.asarray(moment_np, dtype)
+    for k, f, m in traced:
+        force = force.at[k].add(jnp.asarray(f, dtype))
+        moment = moment.at[k].add(jnp.asarray(m, dtype))
+    return force, moment
+
+
 class Scene:
     """Builder of a structure: nodes, beams, solids, supports and loads.
 
@@ -571,7 +594,7 @@ class Scene:
         ties = self._build_ties(X, Q, solids, dtype)
         dofs = self._build_dofs(beams, solids, ties)
 
-        force, moment = self._build_loads(n_nodes, dtype)
+        force, moment = _sum_nodal_loads(self._loads, np.arange(n_nodes), dtype)
         gravity = sum((jnp.asarray(v, dtype) for v in self._gravity), jnp.zeros(3, dtype))
         point_mass, point_inertia = self._build_masses(n_nodes, dtype)
         v0, w0 = self._build_velocities(n_nodes, dtype)
@@ -645,42 +668,16 @@ class Scene:
             w = w.at[node].set(jnp.asarray(wi, dtype))
         return v, w
 
-    def _build_loads(self, n_nodes: int, dtype):
-        force_np = np.zeros((n_nodes, 3))
-        moment_np = np.zeros((n_nodes, 3))
-        traced = []
-        for node, f, m in self._loads:
-            if isinstance(f, np.ndarray) and isinstance(m, np.ndarray):
-                force_np[node] += f
-                moment_np[node] += m
-            else:
-                traced.append((node, f, m))
-        force = jnp.asarray(force_np, dtype)
-        moment = jnp.asarray(moment_np, dtype)
-        for node, f, m in traced:
-            force = force.at[node].add(jnp.asarray(f, dtype))
-            moment = moment.at[node].add(jnp.asarray(m, dtype))
-        return force, moment
-
     def _build_followers(self, Q, dtype) -> FollowerLoads | None:
         """The follower loads summed per node and taken into the nodes' rest axes, ``R(q0)^T f``; None without."""
         if not self._followers:
             return None
         nodes = np.unique([node for node, _, _ in self._followers])
-        row = {int(node): k for k, node in enumerate(nodes)}
-        world_np = np.zeros((nodes.size, 2, 3))
-        traced = []
-        for node, f, m in self._followers:
-            if isinstance(f, np.ndarray) and isinstance(m, np.ndarray):
-                world_np[row[node]] += (f, m)
-            else:
-                traced.append((node, f, m))
-        world = jnp.asarray(world_np, dtype)
-        for node, f, m in traced:
-            world = world.at[row[node]].add(jnp.stack([jnp.asarray(f, dtype), jnp.asarray(m, dtype)]))
-        to_node = jax.vmap(jax.vmap(lambda qi, v: rot.quat_rotate(rot.quat_conj(qi), v), in_axes=(None, 0)))
-        local = to_node(Q[nodes], world)
-        return FollowerLoads(nodes=StaticArray(nodes.astype(np.int64)), force=local[:, 0], moment=local[:, 1])
+        force, moment = _sum_nodal_loads(self._followers, nodes, dtype)
+        to_node = jax.vmap(lambda qi, v: rot.quat_rotate(rot.quat_conj(qi), v))
+        q_rest = Q[nodes]
+        return FollowerLoads(nodes=StaticArray(nodes.astype(np.int64)), force=to_node(q_rest, force),
+                             moment=to_node(q_rest, moment))
 
     def _build_beams(self, X, Q, Xc, dtype, frame_hint: str) -> BeamGroup:
         conn = np.concatenate([c for c, _, _ in self._beam_blocks]).astype(np.int64)
