@@ -28,6 +28,8 @@ __all__ = [
     "DEEP_ARCH_LIMIT_LOAD",
     "beck_column",
     "BECK_FLUTTER_LOAD",
+    "lateral_buckling",
+    "LATERAL_BUCKLING_LOAD",
     "cantilever_free_vibration",
     "CANTILEVER_BETA_L",
     "flexible_pendulum",
@@ -252,6 +254,39 @@ def beck_column(n: int = 20, *, length=1.0, section: BeamSection | None = None) 
     ids = sc.add_beam_line([0.0, 0.0, 0.0], [0.0, 0.0, L], n=n, section=section, up=(1.0, 0.0, 0.0))
     sc.fix(ids[0])
     sc.add_follower_load(ids[-1], force=(0.0, 0.0, -1.0 * section.E * section.Iz / L**2))
+    return sc
+
+
+# Michell and Prandtl's (1899) lateral-torsional buckling load P L^2 / sqrt(E Iy G J) of a cantilever under a dead
+# tip force at the centroid: 2 j, with j the first zero of the Bessel function J_{-1/4} (Timoshenko and Gere, 4.013)
+LATERAL_BUCKLING_LOAD = 4.0126
+
+
+def lateral_buckling(n: int = 16, *, length=1.0, section: BeamSection | None = None) -> Scene:
+    """A narrow cantilever that buckles sideways and twists (Michell 1899, Prandtl 1899): clamped at the origin,
+    along x to ``(L, 0, 0)``, up ``(0, 0, 1)`` (the deep, stiff plane is x-z: ``E Iz``), a dead force down (-z) at
+    the tip's centroid, scaled so that the load factor is ``P L^2 / sqrt(E Iy G J)``. The cantilever bends in its
+    stiff plane until, at ``P L^2 / sqrt(E Iy G J) = 4.0126`` (``LATERAL_BUCKLING_LOAD``), the tangent at that
+    equilibrium turns singular: the lowest mode deflects along y and twists about x. The classical load solves the
+    twist equation ``phi'' + lambda^2 s^2 phi = 0`` (``s`` from the tip, ``phi'(0) = 0``, ``phi(1) = 0``) and
+    neglects the deflection in the stiff plane before buckling.
+
+    Default section (made as that model): ``E = G = 1``, ``Iy = J = 1``, ``Iz = A L^2 = 1e4``: the stiff plane and
+    the axis 1e4x stiffer than the sideways bending and the torsion. ``section``: one section of scalars
+    (``sqrt(E Iy G J)`` scales the load).
+
+    Measured (``tests/test_statics.py``; the lowest eigenvalue of ExactTangent's symmetric part at the
+    equilibrium, bisected): 4.1665, 4.0513, 4.0226 with 4, 8, 16 elements (the error falls 4x per halving:
+    extrapolated 4.0130). With ``Iz = 100`` the 16-element load rises 1.09 %: the pre-buckling deflection.
+    """
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"lateral_buckling needs at least 1 element, got n={n!r}")
+    L = float(length)
+    sec = BeamSection(E=1.0, G=1.0, A=1e4 / L**2, Iy=1.0, Iz=1e4, J=1.0) if section is None else section
+    sc = Scene()
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [L, 0.0, 0.0], n=n, section=sec, up=(0.0, 0.0, 1.0))
+    sc.fix(ids[0])
+    sc.add_load(ids[-1], force=(0.0, 0.0, -1.0 * jnp.sqrt(sec.E * sec.Iy * sec.G * sec.J) / L**2))
     return sc
 
 

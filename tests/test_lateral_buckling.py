@@ -1,0 +1,133 @@
+"""Lateral-torsional buckling of a narrow cantilever (Michell and Prandtl 1899), ``scenes.lateral_buckling``: the
+critical tip load from the tangent at the loaded (planar) equilibrium, against the twist equation solved here."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import corojax as cj
+from corojax import assembly, rotations, scenes
+
+
+def _michell_load(steps: int = 2000) -> float:
+    """The first ``lambda`` with ``phi(1) = 0`` for ``phi'' + lambda^2 s^2 phi = 0``, ``phi(0) = 1``, ``phi'(0) = 0``
+    (the twist of the cantilever, ``s`` from the tip, ``lambda = P L^2 / sqrt(E Iy G J)``): RK4 shooting."""
+
+    def twist_at_clamp(lam):
+        h = 1.0 / steps
+        y = np.array([1.0, 0.0])
+
+        def rhs(s, y):
+            return np.array([y[1], -(lam * s) ** 2 * y[0]])
+
+        for i in range(steps):
+            s = i * h
+            k1 = rhs(s, y)
+            k2 = rhs(s + h / 2, y + h / 2 * k1)
+            k3 = rhs(s + h / 2, y + h / 2 * k2)
+            k4 = rhs(s + h, y + h * k3)
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return y[0]
+
+    return _root(twist_at_clamp, 3.0, 5.0, 1e-12)
+
+
+def _root(f, lo: float, hi: float, tol: float) -> float:
+    """A sign change of ``f`` in ``[lo, hi]`` (``f(lo) > 0 > f(hi)``) by regula falsi with the Illinois rule."""
+    f_lo, f_hi = f(lo), f(hi)
+    assert f_lo > 0 > f_hi
+    side = 0
+    for _ in range(60):
+        mid = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+        f_mid = f(mid)
+        if f_mid < 0:
+            hi, f_hi = mid, f_mid
+            f_lo = 0.5 * f_lo if side == -1 else f_lo
+            side = -1
+        else:
+            lo, f_lo = mid, f_mid
+            f_hi = 0.5 * f_hi if side == 1 else f_hi
+            side = 1
+        if hi - lo < tol or f_mid == 0:
+            break
+    return mid
+
+
+def _dense(model, values) -> np.ndarray:
+    K = np.zeros((model.dofs.n_free,) * 2)
+    np.add.at(K, (model.dofs.pattern_rows.array, model.dofs.pattern_cols.array), np.asarray(values))
+    return K
+
+
+def _critical_load(n: int):
+    """``scenes.lateral_buckling(n)``: the load factor where the lowest eigenvalue of the symmetric part of the
+    free-dof tangent (ExactTangent) at the equilibrium turns negative (:func:`_root` in [3.5, 4.5], to 1e-7); the
+    model and a function of the load factor returning (eigenvalues, eigenvectors, displacements)."""
+    model = scenes.lateral_buckling(n).build()
+
+    @jax.jit
+    def state(factor):
+        m = eqx.tree_at(lambda m: m.force, model, factor * model.force)
+        res = cj.solve_static(m, steps=1, throw=False)
+        K = assembly.tangent_values(m, res.x, res.q, jnp.asarray(1.0), cj.ExactTangent())
+        return K, res.x - model.x0, res.success
+
+    def spectrum(factor):
+        K, u, ok = state(jnp.asarray(float(factor)))  # one weak float type: one compile
+        assert bool(ok)
+        K = _dense(model, K)
+        assert np.abs(K - K.T).max() < 1e-9 * np.abs(K).max()  # conservative load, at equilibrium
+        w, v = np.linalg.eigh(0.5 * (K + K.T))
+        return w, v, np.asarray(u)
+
+    return _root(lambda factor: spectrum(factor)[0][0], 3.5, 4.5, 1e-7), model, spectrum
+
+
+def _world_mode(model, vector) -> tuple[np.ndarray, np.ndarray]:
+    """A free-dof vector as per-node world translations and world rotations ``(nodes, 3)`` each."""
+    full = np.zeros(6 * model.n_nodes)
+    full[model.dofs.free.array] = vector
+    full = full.reshape(-1, 6)
+    R = np.asarray(jax.vmap(rotations.quat_to_matrix)(model.q0))
+    return full[:, :3], np.einsum("nij,nj->ni", R, full[:, 3:])
+
+
+def test_michell_reference_is_the_published_value():
+    np.testing.assert_allclose(_michell_load(), scenes.LATERAL_BUCKLING_LOAD, atol=5e-5)
+
+
+def test_narrow_cantilever_buckles_sideways_at_michells_load():
+    """16 elements: the critical load within 0.5 % of the twist equation's (measured 4.0226 against 4.0126); below it
+    the cantilever bends only in its stiff plane and the tangent is positive definite; the mode that turns
+    singular deflects sideways (y) and twists about the axis, with nothing in the stiff plane."""
+    reference = _michell_load()
+    load, model, spectrum = _critical_load(16)
+    print(f"\nlateral buckling, 16 elements: P L^2 / sqrt(E Iy G J) = {load:.5f} (Michell {reference:.5f})")
+    np.testing.assert_allclose(load, reference, rtol=5e-3)
+    assert load > reference  # a displacement-based mesh is too stiff
+
+    w, _, u = spectrum(0.9 * load)
+    assert w[0] > 0
+    assert np.abs(u[:, 2]).max() > 1e-5  # the tip goes down ...
+    assert np.abs(u[:, 1]).max() < 1e-12  # ... in the stiff plane only
+
+    _, v, _ = spectrum(load + 1e-6)
+    moves, turns = _world_mode(model, v[:, 0])
+    sideways = np.abs(moves[:, 1]).max() / np.abs(moves).max()
+    print(f"mode at the tip: moves {moves[-1].round(4).tolist()}, turns {turns[-1].round(4).tolist()}")
+    assert sideways > 1 - 1e-9 and np.abs(moves[:, [0, 2]]).max() < 1e-9 * np.abs(moves).max()
+    assert np.abs(turns[:, 1]).max() < 1e-9 * np.abs(turns).max()  # no turn in the stiff plane (about y)
+    assert np.abs(turns[-1, 0]) > 0.3 * np.abs(turns).max()  # the tip twists about the axis x
+    with pytest.raises(ValueError, match="at least 1 element"):
+        scenes.lateral_buckling(0)
+
+
+@pytest.mark.slow  # two more compiled meshes (CI time)
+def test_lateral_buckling_converges_to_michells_load():
+    """4, 8, 16 elements (measured 4.1665, 4.0513, 4.0226): second-order convergence, extrapolated within 0.1 %."""
+    from test_statics import _assert_second_order_convergence_to
+
+    loads = [_critical_load(n)[0] for n in (4, 8, 16)]
+    _assert_second_order_convergence_to(loads, _michell_load(), "lateral buckling")
