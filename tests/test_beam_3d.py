@@ -1,5 +1,6 @@
-"""Lateral-torsional buckling of a narrow cantilever (Michell and Prandtl 1899), ``scenes.lateral_buckling``: the
-critical tip load from the tangent at the loaded (planar) equilibrium, against the twist equation solved here."""
+"""3D beam benchmarks: lateral-torsional buckling of a narrow cantilever (Michell and Prandtl 1899,
+``scenes.lateral_buckling``) against the twist equation solved here, and the helix an oblique end moment rolls an
+isotropic cantilever into, against its closed form."""
 
 import equinox as eqx
 import jax
@@ -131,3 +132,55 @@ def test_lateral_buckling_converges_to_michells_load():
 
     loads = [_critical_load(n)[0] for n in (4, 8, 16)]
     _assert_second_order_convergence_to(loads, _michell_load(), "lateral buckling")
+
+
+def _helix(a: np.ndarray, theta: float, s: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centre line ``(k, 3)`` and rotations ``(k, 3, 3)`` (of the rest frames) at arc lengths ``s`` of a cantilever
+    along x turned uniformly about the unit axis ``a``, ``theta`` over ``length``: ``R(s) = exp(phi [a]x)``,
+    ``phi = theta s / L``, ``x(s) = int_0^s R e_x``."""
+    phi = theta * s / length
+    e1 = np.array([1.0, 0.0, 0.0])
+    x = (length / theta) * (np.sin(phi)[:, None] * e1 + (1 - np.cos(phi))[:, None] * np.cross(a, e1)
+                            + (phi - np.sin(phi))[:, None] * a[0] * a)
+    A = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    R = np.eye(3) + np.sin(phi)[:, None, None] * A + (1 - np.cos(phi))[:, None, None] * (A @ A)
+    return x, R
+
+
+def test_oblique_end_moment_rolls_an_isotropic_cantilever_into_a_helix():
+    """A cantilever whose section resists bending and torsion alike (a circle with nu = 0: GJ = EI) under a dead end
+    moment ``M`` oblique to it (half torsion, half bending) turns at the constant rate ``M / EI`` about ``M``'s axis:
+    its centre line is a helix (closed form in :func:`_helix`), here 3 rad about (1, 0, 1). Two cantilevers of 10 and
+    20 elements in one scene: the node rotations are those of the helix (measured 1.4e-15 rad off with a tight Newton
+    tolerance: every element turns uniformly, as in the planar roll-up), the node positions converge to it at
+    second order (measured errors 1.76e-3 / 4.4e-4 L)."""
+    L, theta = 1.0, 3.0
+    sec = cj.BeamSection.circle(E=1e7, nu=0.0, radius=0.01)
+    EI = float(sec.E * sec.Iz)
+    np.testing.assert_allclose(float(sec.G * sec.J), EI, rtol=1e-12)
+    a = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    sc = cj.Scene()
+    lines = []
+    for k, n in enumerate((10, 20)):
+        ids = sc.add_beam_line([0.0, 5.0 * k, 0.0], [L, 5.0 * k, 0.0], n=n, section=sec, up=(0, 0, 1))
+        sc.fix(ids[0])
+        sc.add_load(ids[-1], moment=tuple(EI / L * theta * a))
+        lines.append((np.asarray(ids), n, np.array([0.0, 5.0 * k, 0.0])))
+    model = sc.build()
+    res = cj.solve_static(model, steps=8, tol=1e-12, increment_tol=1e-10)
+    R_nodes = np.asarray(jax.vmap(rotations.quat_to_matrix)(res.q))
+    R_rest = np.asarray(jax.vmap(rotations.quat_to_matrix)(model.q0))
+    errors = []
+    for ids, n, origin in lines:
+        x, R = _helix(a, theta, np.linspace(0.0, L, n + 1), L)
+        position = np.abs(np.asarray(res.x)[ids] - origin - x).max() / L
+        turned = np.einsum("kij,kjl->kil", R, R_rest[ids])  # the exact node frames
+        mismatch = np.einsum("kji,kjl->kil", turned, R_nodes[ids])
+        skew = 0.5 * (mismatch - np.swapaxes(mismatch, 1, 2))  # sin(angle) [axis]x, exact for small angles
+        angle = np.abs(skew).max()
+        errors.append((position, angle))
+    (p10, a10), (p20, a20) = errors
+    print(f"\nhelix: position errors {p10:.3e} / {p20:.3e} L, rotation errors {a10:.3e} / {a20:.3e} rad "
+          f"(10 / 20 elements), iterations {np.asarray(res.iterations).tolist()}")
+    assert p20 < 1e-3 and 3.5 < p10 / p20 < 4.5
+    assert max(a10, a20) < 1e-12
