@@ -12,17 +12,28 @@ from corojax import scenes, statics
 TANGENTS = [cj.AutodiffTangent(), cj.CRFTangent(), cj.SymmetricCRFTangent()]
 
 
-@pytest.mark.parametrize("n", [1, 4, 16])
-def test_cantilever_tip_load_matches_linear_closed_form(n):
+def test_cantilever_tip_load_matches_linear_closed_form():
+    """``scenes.cantilever_tip_load(n)`` with 1, 4 and 16 elements: tip deflection P L^3 / 3EI (exact at the nodes
+    for Hermite elements). The three cantilevers stand side by side in one scene (one compiled solve), each with
+    the scene function's geometry, section and load."""
     L = 10.0
-    sc = scenes.cantilever_tip_load(n, length=L)
-    model = sc.build()
-    res = cj.solve_static(model, steps=1)
     sec = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=1.0, height=1.0)
     P = 1e-4 * 3.0 * float(sec.E * sec.Iz) / L**2
+    sc, tips = cj.Scene(), []
+    for k, n in enumerate((1, 4, 16)):
+        single = scenes.cantilever_tip_load(n, length=L).build()
+        np.testing.assert_allclose(np.asarray(single.force[-1]), [0.0, 0.0, -P], rtol=1e-12)
+        offset = np.array([0.0, 3.0 * k, 0.0])
+        ids = sc.add_beam_line(offset, offset + [L, 0.0, 0.0], n=n, section=sec, up=(0.0, 0.0, 1.0))
+        np.testing.assert_allclose(np.asarray(single.x0), np.linspace([0.0, 0.0, 0.0], [L, 0.0, 0.0], n + 1))
+        sc.fix(ids[0])
+        sc.add_load(ids[-1], force=(0.0, 0.0, -P))
+        tips.append(ids[-1])
+    model = sc.build()
+    res = cj.solve_static(model, steps=1)
     expected = P * L**3 / (3.0 * float(sec.E * sec.Iz))
-    tip = model.n_nodes - 1
-    np.testing.assert_allclose(float(model.x0[tip, 2] - res.x[tip, 2]), expected, rtol=1e-6)
+    for tip in tips:
+        np.testing.assert_allclose(float(model.x0[tip, 2] - res.x[tip, 2]), expected, rtol=1e-6)
 
 
 def relative_residuals(res, level):
