@@ -99,7 +99,7 @@ _LONG_FIRST = (
 #   (a ~45 s Midpoint compile; the HHT energy-balance test of the same motion stays)
 #   and ::test_gradient_with_respect_to_a_follower_force_matches_central_differences (a jit(grad) of its own)
 #   and ::test_beck_column_flutter_load_converges_to_the_published_value (the 20-element flutter test stays)
-#   2026-12-25 (twenty-first session, new): test_beam_3d.py::test_lateral_buckling_converges_to_michells_load
+#   2026-12-25 (twenty-first session, new): test_beam_benchmarks.py::test_lateral_buckling_converges_to_michells_load
 #   (two more compiled meshes; the 16-element test stays)
 
 

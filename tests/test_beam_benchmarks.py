@@ -1,6 +1,7 @@
-"""3D beam benchmarks: lateral-torsional buckling of a narrow cantilever (Michell and Prandtl 1899,
-``scenes.lateral_buckling``) against the twist equation solved here, and the helix an oblique end moment rolls an
-isotropic cantilever into, against its closed form."""
+"""Classical beam benchmarks against references computed here: the elastica of a cantilever under a dead tip force
+(Mattiasson 1981), lateral-torsional buckling of a narrow cantilever (Michell and Prandtl 1899,
+``scenes.lateral_buckling``) against the twist equation, and the helix an oblique end moment rolls an isotropic
+cantilever into, against its closed form."""
 
 import equinox as eqx
 import jax
@@ -184,3 +185,73 @@ def test_oblique_end_moment_rolls_an_isotropic_cantilever_into_a_helix():
           f"(10 / 20 elements), iterations {np.asarray(res.iterations).tolist()}")
     assert p20 < 1e-3 and 3.5 < p10 / p20 < 4.5
     assert max(a10, a20) < 1e-12
+
+
+# Mattiasson (1981), the elastica of a cantilever under a dead tip force by elliptic integrals: k = P L^2 / EI ->
+# (u, w) / L, the tip's shortening and deflection (the tip rotation for k <= 5)
+MATTIASSON = {1.0: (0.05643, 0.30172, 0.46135), 2.0: (0.16064, 0.49346, 0.78175), 5.0: (0.38763, 0.71379, 1.21537),
+              10.0: (0.55500, 0.81061, None)}
+
+
+def _dead_load_elastica(k: float, steps: int = 2000) -> tuple[float, float, float]:
+    """Inextensible cantilever (length 1) under a dead tip force, ``k = P L^2 / EI``: the tip's shortening ``u``,
+    deflection ``w`` and rotation ``theta``. The tangent angle obeys ``theta'' = -k cos(theta)`` with ``theta(0) = 0``
+    and ``theta'(1) = 0`` (no moment at the tip): RK4 from the tip for a guessed ``theta(1)`` toward the root, shot
+    until ``theta(0) = 0`` (:func:`_root`); then ``(1 - u, w) = int (cos theta, sin theta) ds`` (Simpson)."""
+    h = 1.0 / steps
+
+    def angles(theta_tip):
+        def rate(y):
+            return np.array([y[1], -k * np.cos(y[0])])
+
+        y, out = np.array([theta_tip, 0.0]), [theta_tip]
+        for _ in range(steps):
+            k1 = rate(y)
+            k2 = rate(y - 0.5 * h * k1)
+            k3 = rate(y - 0.5 * h * k2)
+            k4 = rate(y - h * k3)
+            y = y - h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            out.append(y[0])
+        return np.asarray(out[::-1])
+
+    theta_tip = _root(lambda t: -angles(t)[0], 1e-3, 0.5 * np.pi, 1e-13)  # theta(0) grows with theta(1)
+    theta = angles(theta_tip)
+    w = np.ones(steps + 1)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    w *= h / 3.0
+    return float(1.0 - w @ np.cos(theta)), float(w @ np.sin(theta)), float(theta_tip)
+
+
+def test_cantilever_under_a_dead_tip_force_converges_to_the_elastica():
+    """The classical large-deflection cantilever: a dead tip force ramped to P L^2 / EI = 10 in 10 load steps. At
+    P L^2 / EI = 1, 2, 5, 10 the tip's shortening, deflection and rotation converge at second order to the elastica
+    (computed here, and equal to Mattiasson's tabulated values to their 5 digits). Two cantilevers of 10 and 20
+    elements in one scene; the beam is made inextensible as the elastica (A x 1000)."""
+    rect = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=0.1, height=0.1)
+    sec = cj.BeamSection(E=rect.E, G=rect.G, A=1e3 * rect.A, Iy=rect.Iy, Iz=rect.Iz, J=rect.J)
+    EI = float(sec.E * sec.Iz)
+    sc, tips = cj.Scene(), []
+    for j, n in enumerate((10, 20)):
+        ids = sc.add_beam_line([0.0, 2.0 * j, 0.0], [1.0, 2.0 * j, 0.0], n=n, section=sec, up=(0, 0, 1))
+        sc.fix(ids[0])
+        sc.add_load(ids[-1], force=(0.0, 0.0, -10.0 * EI))
+        tips.append(ids[-1])
+    model = sc.build()
+    res = cj.solve_static(model, steps=10)
+    x0 = np.asarray(model.x0)
+    for k, published in MATTIASSON.items():
+        reference = np.asarray(_dead_load_elastica(k))
+        np.testing.assert_allclose(reference[:2], published[:2], atol=6e-6)
+        if published[2] is not None:
+            np.testing.assert_allclose(reference[2], published[2], atol=6e-6)
+        level = int(round(k)) - 1
+        errors = []
+        for tip in tips:
+            u = x0[tip] - np.asarray(res.path.x[level, tip])
+            R = np.asarray(rotations.quat_to_matrix(res.path.q[level, tip]))
+            theta = np.arctan2(-R[2, 0], R[0, 0])  # the tip's axis turned down from x
+            assert abs(u[1]) < 1e-12  # in its plane
+            errors.append(np.abs(np.array([u[0], u[2], theta]) - reference).max())
+        print(f"\ndead tip force P L^2 / EI = {k:g}: elastica (u, w, theta) {reference.round(5).tolist()}, errors "
+              f"{errors[0]:.2e} / {errors[1]:.2e} (10 / 20 elements)")
+        assert errors[1] < 2e-3 and 3.5 < errors[0] / errors[1] < 4.5
