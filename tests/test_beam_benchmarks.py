@@ -57,12 +57,6 @@ def _root(f, lo: float, hi: float, tol: float) -> float:
     return mid
 
 
-def _dense(model, values) -> np.ndarray:
-    K = np.zeros((model.dofs.n_free,) * 2)
-    np.add.at(K, (model.dofs.pattern_rows.array, model.dofs.pattern_cols.array), np.asarray(values))
-    return K
-
-
 def _critical_load(n: int):
     """``scenes.lateral_buckling(n)``: the load factor where the lowest eigenvalue of the symmetric part of the
     free-dof tangent (ExactTangent) at the equilibrium turns negative (:func:`_root` in [3.5, 4.5], to 1e-7); the
@@ -79,7 +73,7 @@ def _critical_load(n: int):
     def spectrum(factor):
         K, u, ok = state(jnp.asarray(float(factor)))  # one weak float type: one compile
         assert bool(ok)
-        K = _dense(model, K)
+        K = np.asarray(cj.linalg.to_dense(model.dofs.pattern(), K))
         assert np.abs(K - K.T).max() < 1e-9 * np.abs(K).max()  # conservative load, at equilibrium
         w, v = np.linalg.eigh(0.5 * (K + K.T))
         return w, v, np.asarray(u)
@@ -193,33 +187,41 @@ MATTIASSON = {1.0: (0.05643, 0.30172, 0.46135), 2.0: (0.16064, 0.49346, 0.78175)
               10.0: (0.55500, 0.81061, None)}
 
 
+def _angles_from_the_tip(k: float, theta_tip: float, steps: int) -> np.ndarray:
+    """``theta(s)`` at ``s = 0, 1/steps, ..., 1`` ``(steps + 1,)`` for ``theta'' = -k cos(theta)`` (a cantilever of
+    length 1 under a tip force of fixed direction, ``k = P L^2 / EI``) from ``theta(1) = theta_tip``, ``theta'(1) = 0``
+    (no moment at the tip): RK4 from the tip toward the root (also tests/test_follower_loads.py)."""
+    h = 1.0 / steps
+
+    def rate(y):
+        return np.array([y[1], -k * np.cos(y[0])])
+
+    y, out = np.array([theta_tip, 0.0]), [theta_tip]
+    for _ in range(steps):
+        k1 = rate(y)
+        k2 = rate(y - 0.5 * h * k1)
+        k3 = rate(y - 0.5 * h * k2)
+        k4 = rate(y - h * k3)
+        y = y - h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        out.append(y[0])
+    return np.asarray(out[::-1])
+
+
+def _simpson(values: np.ndarray) -> float:
+    """Simpson's rule over [0, 1] of samples at an even number of equal steps."""
+    w = np.ones(values.size)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    return float(w @ values) / (3.0 * (values.size - 1))
+
+
 def _dead_load_elastica(k: float, steps: int = 2000) -> tuple[float, float, float]:
     """Inextensible cantilever (length 1) under a dead tip force, ``k = P L^2 / EI``: the tip's shortening ``u``,
     deflection ``w`` and rotation ``theta``. The tangent angle obeys ``theta'' = -k cos(theta)`` with ``theta(0) = 0``
-    and ``theta'(1) = 0`` (no moment at the tip): RK4 from the tip for a guessed ``theta(1)`` toward the root, shot
-    until ``theta(0) = 0`` (:func:`_root`); then ``(1 - u, w) = int (cos theta, sin theta) ds`` (Simpson)."""
-    h = 1.0 / steps
-
-    def angles(theta_tip):
-        def rate(y):
-            return np.array([y[1], -k * np.cos(y[0])])
-
-        y, out = np.array([theta_tip, 0.0]), [theta_tip]
-        for _ in range(steps):
-            k1 = rate(y)
-            k2 = rate(y - 0.5 * h * k1)
-            k3 = rate(y - 0.5 * h * k2)
-            k4 = rate(y - h * k3)
-            y = y - h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            out.append(y[0])
-        return np.asarray(out[::-1])
-
-    theta_tip = _root(lambda t: -angles(t)[0], 1e-3, 0.5 * np.pi, 1e-13)  # theta(0) grows with theta(1)
-    theta = angles(theta_tip)
-    w = np.ones(steps + 1)
-    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
-    w *= h / 3.0
-    return float(1.0 - w @ np.cos(theta)), float(w @ np.sin(theta)), float(theta_tip)
+    and ``theta'(1) = 0``: :func:`_angles_from_the_tip` for a guessed ``theta(1)``, shot until ``theta(0) = 0``
+    (:func:`_root`); then ``(1 - u, w) = int (cos theta, sin theta) ds``."""
+    theta_tip = _root(lambda t: -_angles_from_the_tip(k, t, steps)[0], 1e-3, 0.5 * np.pi, 1e-13)  # theta(0) grows
+    theta = _angles_from_the_tip(k, theta_tip, steps)
+    return 1.0 - _simpson(np.cos(theta)), _simpson(np.sin(theta)), float(theta_tip)
 
 
 def test_cantilever_under_a_dead_tip_force_converges_to_the_elastica():

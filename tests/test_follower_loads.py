@@ -12,6 +12,7 @@ import pytest
 
 import corojax as cj
 from corojax import BeamSection, Scene, assembly, scenes
+from test_beam_benchmarks import _angles_from_the_tip, _simpson  # noqa: E402  (the elastica shared with the dead load)
 
 
 def _cantilever(n: int, section: BeamSection, length: float = 1.0) -> tuple[Scene, list[int]]:
@@ -74,28 +75,12 @@ def _follower_elastica(k: float, steps: int = 20000) -> tuple[float, float, floa
 
     With theta(s) the tangent angle and ``phi = theta - theta_tip``, the moment balance is ``phi'' = -k cos(phi)``
     with ``phi(1) = phi'(1) = 0`` (no moment at the tip): an initial value problem from the tip, integrated by RK4
-    toward the root, where ``phi(0) = -theta_tip``; then ``(x, w) = int (cos theta, sin theta) ds`` (Simpson)."""
-    h = 1.0 / steps
-
-    def rate(y):
-        return np.array([y[1], -k * np.cos(y[0])])
-
-    y = np.zeros(2)
-    phi = [0.0]
-    for _ in range(steps):
-        k1 = rate(y)
-        k2 = rate(y - 0.5 * h * k1)
-        k3 = rate(y - 0.5 * h * k2)
-        k4 = rate(y - h * k3)
-        y = y - h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        phi.append(y[0])
-    phi = np.asarray(phi[::-1])
+    toward the root (:func:`test_beam_benchmarks._angles_from_the_tip`), where ``phi(0) = -theta_tip``; then
+    ``(x, w) = int (cos theta, sin theta) ds`` (Simpson)."""
+    phi = _angles_from_the_tip(k, 0.0, steps)
     theta_tip = -phi[0]
     theta = phi + theta_tip
-    w = np.ones(steps + 1)
-    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
-    w *= h / 3.0
-    return float(w @ np.cos(theta)), float(w @ np.sin(theta)), float(theta_tip)
+    return _simpson(np.cos(theta)), _simpson(np.sin(theta)), float(theta_tip)
 
 
 def test_cantilever_under_a_follower_tip_force_converges_to_the_elastica():
