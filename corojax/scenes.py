@@ -278,7 +278,7 @@ def lateral_buckling(n: int = 16, *, length=1.0, section: BeamSection | None = N
     Measured (``tests/test_beam_benchmarks.py``; the lowest eigenvalue of ExactTangent's symmetric part at the
     equilibrium, bisected): 4.1665, 4.0513, 4.0226 with 4, 8, 16 elements (the error falls 4x per halving:
     extrapolated 4.0130); the tangents of ``CRFTangent`` (with or without ``K_GH``) and ``SymmetricCRFTangent`` give the
-    same load to 2e-7. With ``Iz = 100`` the 16-element load rises 1.09 %: the pre-buckling deflection.
+    same load to 3e-7. With ``Iz = 100`` the 16-element load rises 1.09 %: the pre-buckling deflection.
     """
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ValueError(f"lateral_buckling needs at least 1 element, got n={n!r}")
