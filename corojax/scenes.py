@@ -276,7 +276,7 @@ def lateral_buckling(n: int = 16, *, length=1.0, section: BeamSection | None = N
     (``sqrt(E Iy G J)`` scales the load).
 
     Measured (``tests/test_beam_benchmarks.py``; the lowest eigenvalue of ExactTangent's symmetric part at the
-    equilibrium, bisected): 4.1665, 4.0513, 4.0226 with 4, 8, 16 elements (the error falls 4x per halving:
+    equilibrium, found by regula falsi): 4.1665, 4.0513, 4.0226 with 4, 8, 16 elements (the error falls 4x per halving:
     extrapolated 4.0130); the tangents of ``CRFTangent`` (with or without ``K_GH``) and ``SymmetricCRFTangent`` give the
     same load to 3e-7. With ``Iz = 100`` the 16-element load rises 1.09 %: the pre-buckling deflection.
     """
