@@ -339,16 +339,9 @@ def _tangent_values(model: Model, x, q, load_factor, Ke, tangent: AbstractTangen
 def _follower_slot_map(dofs, nodes: np.ndarray, nnz: int) -> np.ndarray:
     """``(9 k,)`` slot of each entry ``(a, b)`` of the (translation a, rotation b) block of every follower-loaded node
     (row-major per node); ``nnz`` (dropped) where the row or the column is fixed. NumPy at trace time."""
-    entries = np.asarray(dofs.node_entries.array)
-    slots = np.asarray(dofs.node_slots.array)
-    order = np.argsort(entries, kind="stable")
-    sorted_entries = entries[order]
-    want = (36 * np.asarray(nodes)[:, None, None] + 6 * np.arange(3)[None, :, None] + 3 + np.arange(3)[None, None, :])
-    want = want.reshape(-1)
-    if sorted_entries.size == 0:
-        return np.full(want.shape, nnz, dtype=np.int64)
-    pos = np.minimum(np.searchsorted(sorted_entries, want), sorted_entries.size - 1)
-    return np.where(sorted_entries[pos] == want, slots[order][pos], nnz).astype(np.int64)
+    node_map = _slot_map(36 * dofs.n_nodes, dofs.node_entries.array, dofs.node_slots.array, nnz)  # (node, 6, 6) blocks
+    want = 36 * np.asarray(nodes)[:, None, None] + 6 * np.arange(3)[None, :, None] + 3 + np.arange(3)[None, None, :]
+    return node_map[want.reshape(-1)]
 
 
 def _slot_map(size: int, entries: np.ndarray, slots: np.ndarray, nnz: int) -> np.ndarray:

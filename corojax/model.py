@@ -126,10 +126,6 @@ class FollowerLoads(eqx.Module):
     force: Float[Array, "k 3"]
     moment: Float[Array, "k 3"]
 
-    @property
-    def count(self) -> int:
-        return self.nodes.array.shape[0]
-
 
 class DofMap(eqx.Module):
     """Static numbering of the degrees of freedom.

@@ -23,9 +23,7 @@ def _cantilever(n: int, section: BeamSection, length: float = 1.0) -> tuple[Scen
 
 
 def _dense(model, values) -> np.ndarray:
-    K = np.zeros((model.dofs.n_free,) * 2)
-    np.add.at(K, (model.dofs.pattern_rows.array, model.dofs.pattern_cols.array), np.asarray(values))
-    return K
+    return np.asarray(cj.linalg.to_dense(model.dofs.pattern(), jnp.asarray(values)))
 
 
 def test_follower_load_stiffness_matches_jacfwd_of_the_residual():
