@@ -415,27 +415,36 @@ def _band(state: _BandedState, values: Array) -> Array:
     return jnp.concatenate([values, jnp.zeros((1,), values.dtype)])[table]
 
 
-def _band_gather(band: Array, rows: np.ndarray, cols: np.ndarray) -> Array:
-    """``band[rows, cols]`` for static index arrays (trailing batch axes of ``band`` kept), with rows ``>= n`` (below
-    the matrix) read as zero."""
+def _grid(rows: int, cols: int) -> tuple[Array, Array]:
+    """Row and column numbers ``(rows, cols)`` (int32) of a grid, from ``lax.broadcasted_iota``: index arrays computed
+    in the program, not captured as constants (the band kernels run inside ``custom_vmap`` functions, whose
+    constants JAX cannot batch under a batched ``lax.cond``, e.g. the Newton corrections of a batch)."""
+    shape = (rows, cols)
+    return jax.lax.broadcasted_iota(jnp.int32, shape, 0), jax.lax.broadcasted_iota(jnp.int32, shape, 1)
+
+
+def _band_gather(band: Array, rows: Array, cols: Array) -> Array:
+    """``band[rows, cols]`` (trailing batch axes of ``band`` kept), with rows outside ``0..n-1`` (beyond the matrix)
+    read as zero."""
     n = band.shape[0]
     padded = jnp.concatenate([band, jnp.zeros((1, *band.shape[1:]), band.dtype)])
-    return padded[np.where(rows < n, rows, n), cols]
+    return padded[jnp.where((rows >= 0) & (rows < n), rows, n), cols]
 
 
 def _band_transpose(band: Array, p: int, q: int) -> Array:
-    """Band rows of ``A^T`` (lower bandwidth ``q``, upper ``p``) from those of ``A``."""
-    n = band.shape[0]
-    c, t = np.meshgrid(np.arange(n), np.arange(p + q + 1), indexing="ij")
-    r = c + t - q  # A^T[c, c + t - q] = A[c + t - q, c] = band[r, p + q - t]
-    return _band_gather(band, np.where(r >= 0, r, n), np.broadcast_to(p + q - t, r.shape))
+    """Band rows of ``A^T`` (lower bandwidth ``q``, upper ``p``) from those of ``A`` (trailing batch axes kept)."""
+    c, t = _grid(band.shape[0], p + q + 1)
+    return _band_gather(band, c + t - q, p + q - t)  # A^T[c, c + t - q] = A[c + t - q, c] = band[c + t - q, p + q - t]
 
 
 def _band_matvec(band: Array, p: int, x: Array) -> Array:
-    """``A x`` from the band rows of ``A`` (one static gather of ``x``, no scatter)."""
-    n, w = band.shape
-    x_pad = jnp.concatenate([jnp.zeros((p,), x.dtype), x, jnp.zeros((w - 1 - p,), x.dtype)])
-    return jnp.sum(band * x_pad[np.arange(n)[:, None] + np.arange(w)[None, :]], axis=1)
+    """``A x`` from the band rows of ``A`` (one static gather of ``x``, no scatter; trailing batch axes of ``band``
+    and ``x`` kept)."""
+    n, w = band.shape[:2]
+    tail = x.shape[1:]
+    x_pad = jnp.concatenate([jnp.zeros((p, *tail), x.dtype), x, jnp.zeros((w - 1 - p, *tail), x.dtype)])
+    i, j = _grid(n, w)
+    return jnp.sum(band * x_pad[i + j], axis=1)
 
 
 # The band kernels below take arrays with any number of trailing batch axes (the unbatched call has none). Under
@@ -484,13 +493,12 @@ def _band_lu(band: Array, p: int, q: int, unroll: int) -> tuple[Array, Array]:
     rank-one update, and appends the column ``k + q + 1`` and the row ``k + p + 1`` of ``A``, which no earlier step
     has touched. ``O(n p q)`` work in ``n`` steps of fixed shapes."""
     n = band.shape[0]
-    k = np.arange(n)
-    r0, c0 = np.meshgrid(np.arange(p + 1), np.arange(q + 1), indexing="ij")
+    r0, c0 = _grid(p + 1, q + 1)
     window = _band_gather(band, r0, c0 - r0 + p)  # A[r, c], r <= p, c <= q
-    s = np.arange(p)
-    new_col = _band_gather(band, k[:, None] + 1 + s[None, :], np.broadcast_to(q + p - s, (n, p)))  # A[k+1+s, k+q+1]
-    t = np.arange(q + 1)
-    new_row = _band_gather(band, np.broadcast_to(k[:, None] + p + 1, (n, q + 1)), np.broadcast_to(t, (n, q + 1)))
+    k, s = _grid(n, p)
+    new_col = _band_gather(band, k + 1 + s, q + p - s)  # A[k+1+s, k+q+1]
+    k, t = _grid(n, q + 1)
+    new_row = _band_gather(band, k + p + 1, t)  # A[k+p+1, k+t]
     return _batch_last(lambda w, c, r: _band_lu_scan(w, c, r, unroll))(window, new_col, new_row)
 
 
@@ -529,6 +537,17 @@ def _band_backward(coef: Array, diag: Array | None, y: Array, unroll: int) -> Ar
     return x
 
 
+def _band_solve_checked(band: Array, b: Array, p: int, q: int, transpose: bool, unroll: int) -> tuple[Array, Array]:
+    """``x = A^-1 b`` (``A^-T b`` if ``transpose``) and the residual of that solve, from the band rows of ``A``
+    (trailing batch axes): LU, the triangular solves and the check's product in one function, so that under
+    ``vmap`` (:func:`_batch_last`) the batch is moved last once, on the band and ``b``, not on each of the LU's
+    inputs and factors (one batch of 100 ``bend_45`` solves: see :class:`Banded`)."""
+    u_rows, l_cols = _band_lu(band, p, q, unroll)
+    x = _band_lu_solve(u_rows, l_cols, b, transpose, unroll)
+    product = _band_matvec(_band_transpose(band, p, q), q, x) if transpose else _band_matvec(band, p, x)
+    return x, product - b
+
+
 def _band_lu_solve(u_rows: Array, l_cols: Array, b: Array, transpose: bool, unroll: int) -> Array:
     """``A^-1 b`` (``A^-T b`` if ``transpose``) from :func:`_band_lu`'s factors."""
 
@@ -548,9 +567,11 @@ class Banded(_OneSolveLinearSolver):
 
     ``init`` finds the lower and upper bandwidths ``p``, ``q`` of the pattern (it must be concrete: they fix array
     shapes) and raises ``ValueError`` when the pattern is not banded: ``2 max(p, q) >= n`` (the band then holds the
-    corners of the matrix; use :class:`Dense` or :class:`SparseDirect`). The factorization costs ``~2 n p q`` flops
-    and ``n`` scan steps, each solve ``2 n (p + q)`` flops and ``2 n`` steps. The result is exact (to rounding) for
-    any matrix whose entries lie in the band; the band structure is not assumed beyond the pattern's entries.
+    corners of the matrix; use :class:`Dense` or :class:`SparseDirect`). Each solve factors (``~2 n p q`` flops, ``n``
+    scan steps) and substitutes (``2 n (p + q)`` flops, ``2 n`` steps); under ``vmap`` the batch is moved to the last
+    axis once, on the band rows and the right-hand side, so that every scan step works on contiguous vectors of batch
+    entries. The result is exact (to rounding) for any matrix whose entries lie in the band; the band structure is
+    not assumed beyond the pattern's entries.
 
     **No pivoting.** Diagonal pivots are used as they come, which is stable for diagonally dominant and symmetric
     positive definite matrices and, in practice, for the near-symmetric tangents of stable structures. A zero
@@ -591,37 +612,38 @@ class Banded(_OneSolveLinearSolver):
         pat, p, q = state.pattern, state.lower, state.upper
         _check_inputs("Banded", pat, values, rhs, (jnp.float32, jnp.float64))
         unroll, rtol = self.unroll, self.singular_rtol
-        band = _band(state, values)
-        band0 = jax.lax.stop_gradient(band)  # the factorization is never differentiated: custom_linear_solve owns AD
-        band0_t = _band_transpose(band0, p, q)  # (the residual checks of A^T solves; dropped by XLA when unused)
-        u_rows, l_cols = _band_lu(band0, p, q, unroll)
+        if _band_table(pat, p, q) is not None:
+            # concrete pattern (the usual case): LU, solve and check in one batch-last function
+            band = _band(state, values)
+            band0 = jax.lax.stop_gradient(band)  # the factorization is never differentiated: custom_linear_solve owns AD
+            band_t = _band_transpose(band, p, q) if transpose else None
 
-        def _solve_lu(b, t):
-            return _band_lu_solve(u_rows, l_cols, b, t, unroll)
+            def solve_checked(b, t):
+                x, residual = _batch_last(lambda a, r: _band_solve_checked(a, r, p, q, t, unroll))(band0, b)
+                return _flag_singular(x, residual, b, rtol, axis=0)
 
-        if _is_tracer(pat.rows) or _is_tracer(pat.cols):  # (_band above had no table for it either)
-            # traced pattern: products straight from the entries (a traced entry outside the band would be dropped
-            # from the band, and this residual check then flags the solve)
-            rows, cols = (pat.cols, pat.rows) if transpose else (pat.rows, pat.cols)
-            v0 = jax.lax.stop_gradient(values)
-            mv = lambda x: _coo_matvec(rows, cols, values, x, pat.n)  # noqa: E731
-            mv0 = lambda x: _coo_matvec(rows, cols, v0, x, pat.n)  # noqa: E731
-            mv0_t = lambda x: _coo_matvec(cols, rows, v0, x, pat.n)  # noqa: E731
-        elif transpose:
-            band_t = _band_transpose(band, p, q)
-            mv = lambda x: _band_matvec(band_t, q, x)  # noqa: E731
-            mv0, mv0_t = (lambda x: _band_matvec(band0_t, q, x)), (lambda x: _band_matvec(band0, p, x))
-        else:
-            mv = lambda x: _band_matvec(band, p, x)  # noqa: E731
-            mv0, mv0_t = (lambda x: _band_matvec(band0, p, x)), (lambda x: _band_matvec(band0_t, q, x))
+            def mv(x):  # the product with the matrix being solved, for custom_linear_solve's derivatives
+                return _band_matvec(band_t, q, x) if transpose else _band_matvec(band, p, x)
+
+            return jax.lax.custom_linear_solve(
+                mv, rhs, lambda _, b: solve_checked(b, transpose), lambda _, b: solve_checked(b, not transpose)
+            )
+        # traced pattern: the band by a scatter, products straight from the entries (a traced entry outside the band
+        # would be dropped from the band, and the residual check then flags the solve)
+        v0 = jax.lax.stop_gradient(values)
+        u_rows, l_cols = _band_lu(_band(state, v0), p, q, unroll)
+        rows, cols = (pat.cols, pat.rows) if transpose else (pat.rows, pat.cols)
+        mv = lambda x: _coo_matvec(rows, cols, values, x, pat.n)  # noqa: E731
+        mv0 = lambda x: _coo_matvec(rows, cols, v0, x, pat.n)  # noqa: E731
+        mv0_t = lambda x: _coo_matvec(cols, rows, v0, x, pat.n)  # noqa: E731
         # mv0 is the product with the matrix being solved (A, or A^T for solve_transpose), mv0_t with its transpose
 
         def forward_solve(_, b):
-            x = _solve_lu(b, transpose)
+            x = _band_lu_solve(u_rows, l_cols, b, transpose, unroll)
             return _flag_singular(x, mv0(x) - b, b, rtol, axis=0)
 
         def transpose_solve(_, b):
-            x = _solve_lu(b, not transpose)
+            x = _band_lu_solve(u_rows, l_cols, b, not transpose, unroll)
             return _flag_singular(x, mv0_t(x) - b, b, rtol, axis=0)
 
         return jax.lax.custom_linear_solve(mv, rhs, forward_solve, transpose_solve)
