@@ -30,6 +30,19 @@ all processes), with the same batched model built in every process; see ``benchm
 A batch size that is not a multiple of the device count is padded with copies of the first item, and the
 padding is dropped from the result.
 
+**Dense linear algebra under vmap (jaxlib 0.10.2, CPU): a deadlock to know about.** jaxlib's LAPACK kernels
+(LU, Cholesky, triangular solves, ``eigh``) split a large batched call into tasks on XLA's intra-op thread pool and
+wait for them. When as many such calls run at the same time as the pool has threads (two on a 2-core machine), no
+thread is left to run the tasks and the program hangs with no CPU load (native stacks: both pool threads in
+``jax::ParallelBatchMap`` waiting on a ``BlockingCounter``; diagnosed 2026-12-25). corojax's forward programs call
+LAPACK one step after the other (each Newton correction, :func:`corojax.modes`), so their calls do not overlap, and
+none of its batched programs hung in our trials (100 repeated calls of a 4-item ``solve_static`` with ``cj.Dense()``
+and of its ``jax.grad``). A ``vmap`` over a program with independent dense solves can hang: a prototype of linearized
+buckling, whose forward-mode derivative runs triangular solves beside the primal ones, hung within 100 calls in 8 of
+8 trials. Ways around it: ``linear_solver=cj.linalg.Banded()`` (no LAPACK), ``jax.lax.map`` instead of ``jax.vmap``
+(each call then has a batch of one and runs inline), or ``NPROC=1`` in the environment before JAX starts (one pool
+thread, no intra-op parallelism).
+
 **Chunks.** A batch (or a device's slice) of more than ``chunk_size`` items (default 100) runs as equal
 ``vmap``-ped chunks one after the other in the same program, so that a chunk's arrays stay in cache (16 % less
 time per item than one ``vmap`` over 1000 ``bend_45`` solves; ``DEFAULT_CHUNK_SIZE``). ``chunk_size=None`` maps
