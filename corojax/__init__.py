@@ -12,6 +12,7 @@ from . import (  # noqa: E402
     adjoint,
     assembly,
     batch,
+    buckling,
     dynamics,
     elements,
     first_order,
@@ -40,6 +41,7 @@ from .dynamics import (  # noqa: E402
     simulate,
 )
 from .adjoint import CheckpointAdjoint  # noqa: E402
+from .buckling import Buckling, linear_buckling  # noqa: E402
 from .compilation import enable_compilation_cache  # noqa: E402
 from .first_order import Diffrax  # noqa: E402
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
@@ -63,6 +65,9 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
+    "Buckling",
+    "linear_buckling",
+    "buckling",
     "CheckpointAdjoint",
     "PrescribedMotion",
     "dynamics",

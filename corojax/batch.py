@@ -37,11 +37,13 @@ thread is left to run the tasks and the program hangs with no CPU load (native s
 ``jax::ParallelBatchMap`` waiting on a ``BlockingCounter``; diagnosed 2026-12-25). corojax's forward programs call
 LAPACK one step after the other (each Newton correction, :func:`corojax.modes`), so their calls do not overlap, and
 none of its batched programs hung in our trials (100 repeated calls of a 4-item ``solve_static`` with ``cj.Dense()``
-and of its ``jax.grad``). A ``vmap`` over a program with independent dense solves can hang: a prototype of linearized
-buckling, whose forward-mode derivative runs triangular solves beside the primal ones, hung within 100 calls in 8 of
-8 trials. Ways around it: ``linear_solver=cj.linalg.Banded()`` (no LAPACK), ``jax.lax.map`` instead of ``jax.vmap``
-(each call then has a batch of one and runs inline), or ``NPROC=1`` in the environment before JAX starts (one pool
-thread, no intra-op parallelism).
+and of its ``jax.grad``). A ``vmap`` over a program with independent dense solves can hang: a first version of
+:func:`corojax.linear_buckling`, whose forward-mode derivative ran triangular solves beside the primal ones, hung
+within 100 calls in 8 of 8 trials (20 elements, 4 items); the released one differentiates with matrix products only
+(100 calls without a hang in 3 of 3 trials), but a ``linear_buckling`` beside the ``jax.jvp`` of another in one
+vmapped program (two independent eigensolvers) hung in 3 of 3. Ways around it: ``linear_solver=cj.linalg.Banded()``
+(no LAPACK), ``jax.lax.map`` instead of ``jax.vmap`` (each call then has a batch of one and runs inline), or
+``NPROC=1`` in the environment before JAX starts (one pool thread, no intra-op parallelism).
 
 **Chunks.** A batch (or a device's slice) of more than ``chunk_size`` items (default 100) runs as equal
 ``vmap``-ped chunks one after the other in the same program, so that a chunk's arrays stay in cache (16 % less

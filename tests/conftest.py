@@ -101,6 +101,9 @@ _LONG_FIRST = (
 #   and ::test_beck_column_flutter_load_converges_to_the_published_value (the 20-element flutter test stays)
 #   2026-12-25 (twenty-first session, new): test_beam_benchmarks.py::test_lateral_buckling_converges_to_michells_load
 #   (two more compiled meshes; the 16-element test stays)
+#   2026-12-25 (twenty-second session, new): test_buckling.py::test_lateral_buckling_mode_and_load (a program of its
+#   own; the nonlinear test of the same scene stays) and ::test_critical_load_gradient_reverse_mode (~1 min compile;
+#   the jvp test against central differences stays)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

@@ -1,0 +1,143 @@
+"""Linear (eigenvalue) buckling: critical load factors and buckling modes of a model's loads.
+
+Classical linearized buckling, as in most structural FE codes: the tangent along the linear pre-buckling path
+``u(lam) = lam u1`` (``K0 u1 = f``, ``K0`` the tangent at rest, ``f`` the loads at load factor 1) is
+``K(lam) = K0 + lam KG + O(lam^2)`` with ``KG = dK/dlam`` at rest (the initial-stress stiffness, and the load
+stiffness of dead moments), taken exactly by forward-mode differentiation of the tangent along that path. The
+critical load factors solve ``(K0 + lam KG) phi = 0``. The pre-buckling deflection is neglected: where it matters
+(shallow arches, snap-through) follow the nonlinear path instead (:func:`corojax.arc_length`), or look at the
+tangent at its equilibria.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float
+
+from . import assembly
+from .compilation import relieve_memory_maps
+from .linalg import to_dense
+from .model import Model
+from .tangents import AbstractTangent, ExactTangent
+
+__all__ = ["Buckling", "linear_buckling"]
+
+
+class Buckling(eqx.Module):
+    """Result of :func:`linear_buckling`.
+
+    **Fields:**
+    - ``load_factor`` ``(k,)``: the ``k`` lowest positive critical load factors, ascending (``inf`` where fewer
+      than ``k`` exist: the loads, however scaled up, do not buckle those modes; loads reversed in sign may).
+    - ``shapes`` ``(k, n_nodes, 6)``: their buckling modes (translations in world axes, rotations in node axes;
+      largest entry 1 in absolute value, zero at fixed dofs).
+    - ``asymmetry``: ``|KG - KG^T| / |KG|`` (max norms). The loads of a conservative problem give a symmetric
+      ``KG``; the symmetric parts are used, so a large value (dead moments off their axes) says the result is an
+      approximation.
+    - ``success``: ``False`` when the tangent at rest is not positive definite (a mechanism: the structure is not
+      held against rigid motion) or the eigenproblem failed; the other fields are then NaN.
+    """
+
+    load_factor: Float[Array, " k"]
+    shapes: Float[Array, "k nodes 6"]
+    asymmetry: Float[Array, ""]
+    success: Bool[Array, ""]
+
+
+@jax.custom_jvp
+def _cholesky_inverse(K: Float[Array, "n n"]) -> Float[Array, "n n"]:
+    """``L^-1`` for ``K = L L^T`` (symmetric positive definite ``K``; NaN where it is not), with a derivative made of
+    matrix products only.
+
+    Why not ``cholesky`` and ``solve_triangular`` as they are: their derivatives run more LAPACK calls (triangular
+    solves) beside the primal ones, and under ``vmap`` jaxlib 0.10.2 runs each batched LAPACK call as tasks on the
+    intra-op pool and waits for them: two at a time on a 2-thread pool deadlock (see :mod:`corojax.batch`). With
+    this function and ``eigh`` (whose derivative is also products) every derivative of :func:`linear_buckling` leaves
+    its three LAPACK calls (Cholesky, one triangular solve, the eigensolver) one after the other."""
+    L = jnp.linalg.cholesky(K)
+    return jax.scipy.linalg.solve_triangular(L, jnp.eye(K.shape[0], dtype=K.dtype), lower=True)
+
+
+@_cholesky_inverse.defjvp
+def _cholesky_inverse_jvp(primals, tangents):
+    # K = L L^T: L^-1 dK L^-T = X + X^T with X = L^-1 dL lower triangular, so X = Phi(L^-1 dK L^-T) (the lower
+    # triangle, half the diagonal) and d(L^-1) = -L^-1 dL L^-1 = -X L^-1
+    (K,), (dK,) = primals, tangents
+    inv = _cholesky_inverse(K)
+    S = inv @ dK @ inv.T
+    X = jnp.tril(S, -1) + 0.5 * jnp.diag(jnp.diag(S))
+    return inv, -X @ inv
+
+
+@eqx.filter_jit
+def _linear_buckling(model: Model, k: int, tangent: AbstractTangent) -> Buckling:
+    pattern = model.dofs.pattern()
+    zero = jnp.zeros((), model.dtype)
+    f = assembly.external_force(model, model.q0, jnp.ones((), model.dtype))[model.dofs.free.array]
+
+    def tangent_along(eps, u1):
+        x, q = assembly.apply_increment(model, model.x0, model.q0, eps * u1)
+        return to_dense(pattern, assembly.tangent_values(model, x, q, eps, tangent))
+
+    K0 = tangent_along(zero, jnp.zeros_like(f))
+    inv = _cholesky_inverse(0.5 * (K0 + K0.T))  # L^-1, K0 = L L^T
+    u1 = inv.T @ (inv @ f)
+    KG = jax.jvp(lambda eps: tangent_along(eps, u1), (zero,), (jnp.ones_like(zero),))[1]
+    scale = jnp.max(jnp.abs(KG))
+    asymmetry = jnp.max(jnp.abs(KG - KG.T)) / jnp.where(scale > 0, scale, 1.0)
+    KG = 0.5 * (KG + KG.T)
+    # K0 = L L^T: (K0 + lam KG) phi = 0  <=>  (L^-1 (-KG) L^-T) y = y / lam,  phi = L^-T y
+    A = -(inv @ KG @ inv.T)
+    mu, Y = jnp.linalg.eigh(0.5 * (A + A.T))  # ascending: the largest mu is the lowest positive lam
+    mu, Y = mu[::-1][:k], Y[:, ::-1][:, :k]
+    tiny = 1e3 * jnp.finfo(model.dtype).eps * jnp.max(jnp.abs(mu))
+    load_factor = jnp.where(mu > tiny, 1.0 / jnp.where(mu > tiny, mu, 1.0), jnp.inf)
+    phi = inv.T @ Y
+    index = jnp.argmax(jnp.abs(phi), axis=0)
+    phi = phi / jnp.take_along_axis(phi, index[None, :], axis=0)
+    shapes = jax.vmap(lambda p: assembly.expand_free(model, p))(phi.T)
+    success = jnp.all(jnp.isfinite(inv)) & jnp.all(jnp.isfinite(mu)) & jnp.all(jnp.isfinite(phi))
+    nan = jnp.asarray(jnp.nan, model.dtype)
+    return Buckling(
+        load_factor=jnp.where(success, load_factor, nan),
+        shapes=jnp.where(success, shapes, nan),
+        asymmetry=asymmetry,
+        success=success,
+    )
+
+
+def linear_buckling(model: Model, k: int = 4, *, tangent: AbstractTangent | None = None) -> Buckling:
+    """The ``k`` lowest critical load factors of ``model``'s loads and their buckling modes, by linearized
+    (eigenvalue) buckling about the reference state: ``(K0 + lam KG) phi = 0`` (see the module docstring).
+
+    - ``k``: how many (at most the number of free dofs).
+    - ``tangent``: the tangent strategy of ``K0`` and ``KG`` (default :class:`~corojax.ExactTangent`).
+
+    Dense (models of up to a few thousand dofs), jit-compiled, differentiable with respect to the model's float
+    leaves (distinct critical loads: e.g. ``jax.grad`` of the lowest one for a design). The loads are those of
+    ``Scene.add_load`` and ``add_gravity``, scaled together by the load factor; follower loads are refused (their
+    stability is lost by flutter, not by a singular tangent: see ``scenes.beck_column``). Returns a
+    :class:`Buckling`; a structure not held against rigid motion gives ``success = False``, not an error.
+
+    Under ``vmap``, take the result and its derivative from one ``jax.jvp`` (or ``jax.value_and_grad``) rather than
+    a ``linear_buckling`` beside the derivative of another: two independent eigensolvers side by side in one
+    vmapped program can meet jaxlib 0.10.2's LAPACK deadlock (see :mod:`corojax.batch`); its own derivatives never
+    do.
+    """
+    if not isinstance(model, Model):
+        raise ValueError(f"linear_buckling expects a Model from Scene.build(), got {type(model).__name__}")
+    n_free = model.dofs.n_free
+    if not isinstance(k, int) or isinstance(k, bool) or not 1 <= k <= n_free:
+        raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")
+    if model.followers is not None:
+        raise ValueError(
+            "linear_buckling takes dead loads only: this model has follower loads, whose stability is lost by "
+            "flutter (look at the eigenvalues of M^-1 K at the loaded state instead)"
+        )
+    tangent = ExactTangent() if tangent is None else tangent
+    if not isinstance(tangent, AbstractTangent):
+        raise ValueError(f"tangent must be a tangent strategy such as cj.ExactTangent(), got {tangent!r}")
+    relieve_memory_maps()
+    return _linear_buckling(model, k, tangent)
