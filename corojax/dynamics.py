@@ -94,7 +94,7 @@ from .adjoint import CheckpointAdjoint, implicit_step, march_fixed
 from .compilation import relieve_memory_maps
 from .elements import beam as beam_element
 from .elements import tie as tie_element
-from .linalg import AbstractLinearSolver, default_solver, to_dense
+from .linalg import AbstractLinearSolver, _cholesky_inverse, default_solver, to_dense
 from .model import Model
 from .progress import AbstractProgressMeter, NoProgressMeter
 from .statics import RESULTS, SolverError, _converged, _increment_norm, _Outcome
@@ -1546,13 +1546,14 @@ def _modes(model, k, mass, tangent):
     K = _dense_free(model, assembly.tangent_values(model, model.x0, model.q0, jnp.zeros((), model.dtype), tangent))
     M = _dense_free(model, mass_matrix_values(model, mass))
     K = 0.5 * (K + K.T)
-    L = jnp.linalg.cholesky(M)
-    Linv_K = jax.scipy.linalg.solve_triangular(L, K, lower=True)
-    A = jax.scipy.linalg.solve_triangular(L, Linv_K.T, lower=True)
+    # M = L L^T: K phi = omega^2 M phi  <=>  (L^-1 K L^-T) y = omega^2 y, phi = L^-T y; L^-1 with a product-only
+    # derivative, so that derivatives under vmap add no LAPACK calls beside these (linalg._cholesky_inverse)
+    inv = _cholesky_inverse(0.5 * (M + M.T))
+    A = inv @ K @ inv.T
     A = 0.5 * (A + A.T)
     lam, Y = jnp.linalg.eigh(A)
     lam, Y = lam[:k], Y[:, :k]
-    phi = jax.scipy.linalg.solve_triangular(L.T, Y, lower=False)  # M-orthonormal
+    phi = inv.T @ Y  # M-orthonormal
     omega = jnp.sqrt(jnp.maximum(lam, 0.0))
     shapes = jax.vmap(lambda p: assembly.expand_free(model, p))(phi.T)
     return Modes(omega=omega, frequency=omega / (2.0 * jnp.pi), shapes=shapes)

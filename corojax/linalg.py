@@ -337,6 +337,33 @@ def _flag_singular(x: Array, residual: Array, b: Array, rtol: float | None, axis
     return jnp.where(ok, x, jnp.full_like(x, jnp.nan))
 
 
+@jax.custom_jvp
+def _cholesky_inverse(K: Float[Array, "n n"]) -> Float[Array, "n n"]:
+    """``L^-1`` for ``K = L L^T`` (symmetric positive definite ``K``; NaN where it is not), with a derivative made of
+    matrix products only.
+
+    Why not ``cholesky`` and ``solve_triangular`` as they are: their derivatives run more LAPACK calls (triangular
+    solves) beside the primal ones, and under ``vmap`` jaxlib 0.10.2 runs each batched LAPACK call as tasks on the
+    intra-op pool and waits for them: two at a time on a 2-thread pool deadlock (see :mod:`corojax.batch`). With
+    this function and ``eigh`` (whose derivative is also products) every derivative of
+    :func:`corojax.linear_buckling` and :func:`corojax.modes` leaves their three LAPACK calls (Cholesky, one triangular
+    solve, the eigensolver) one after the other."""
+    L = jnp.linalg.cholesky(K)
+    return jax.scipy.linalg.solve_triangular(L, jnp.eye(K.shape[0], dtype=K.dtype), lower=True)
+
+
+@_cholesky_inverse.defjvp
+def _cholesky_inverse_jvp(primals, tangents):
+    # K = L L^T: L^-1 dK L^-T = X + X^T with X = L^-1 dL lower triangular, so X = Phi(L^-1 dK L^-T) (the lower
+    # triangle, half the diagonal) and d(L^-1) = -L^-1 dL L^-1 = -X L^-1
+    (K,), (dK,) = primals, tangents
+    inv = _cholesky_inverse(K)
+    S = inv @ dK @ inv.T
+    X = jnp.tril(S, -1) + 0.5 * jnp.diag(jnp.diag(S))
+    return inv, -X @ inv
+
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Dense
 # --------------------------------------------------------------------------------------------------------------

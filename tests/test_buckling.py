@@ -122,7 +122,7 @@ def test_refusals_and_a_mechanism():
 def test_cholesky_inverse_derivatives_match_lapack_autodiff():
     """The product-only derivative of ``L^-1`` (``K = L L^T``) equals JAX's own derivative of ``cholesky`` and
     ``solve_triangular``, forward and reverse, at a random symmetric positive definite matrix."""
-    from corojax.buckling import _cholesky_inverse
+    from corojax.linalg import _cholesky_inverse
 
     rng = np.random.default_rng(3)
     B = rng.normal(size=(7, 7))

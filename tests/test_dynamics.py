@@ -242,6 +242,32 @@ def test_point_mass_frequency():
     assert abs(err) < 1e-4
 
 
+def test_modes_derivatives_under_vmap_and_grad():
+    """``cj.modes`` is differentiable: every frequency is proportional to sqrt(E) at fixed density, so
+    d omega / dE = omega / (2 E); forward mode under ``jax.jit(jax.vmap(...))`` (its LAPACK calls stay one after the
+    other: see corojax.batch) and reverse mode agree with it and with central differences."""
+    E0, h = 2.1e11, 2.1e7
+
+    def build(E):
+        sec = cj.BeamSection.rectangle(E=E, nu=0.3, width=0.02, height=0.01)
+        sc = cj.Scene()
+        ids = sc.add_beam_line([0, 0, 0], [1.0, 0, 0], n=6, section=sec, up=(0, 1, 0))
+        sc.fix(ids[0])
+        return sc.build()
+
+    def lowest(E):
+        return cj.modes(build(E), 3).omega[0]
+
+    values, slopes = jax.jit(jax.vmap(lambda E: jax.jvp(lowest, (E,), (jnp.ones_like(E),))))(
+        jnp.asarray([E0, E0 + h, E0 - h])
+    )
+    values, slopes = np.asarray(values), np.asarray(slopes)
+    np.testing.assert_allclose(slopes, values / (2.0 * (E0 + np.array([0.0, h, -h]))), rtol=1e-9)
+    np.testing.assert_allclose(slopes[0], (values[1] - values[2]) / (2.0 * h), rtol=1e-7)
+    grad = jax.jit(jax.grad(lowest))(jnp.asarray(E0))
+    np.testing.assert_allclose(float(grad), values[0] / (2.0 * E0), rtol=1e-9)
+
+
 # ---------------------------------------------------------------------------------------------------------------
 # free-floating beams: momentum, large rotations
 
