@@ -363,7 +363,6 @@ def _cholesky_inverse_jvp(primals, tangents):
     return inv, -X @ inv
 
 
-
 # --------------------------------------------------------------------------------------------------------------
 # Dense
 # --------------------------------------------------------------------------------------------------------------
@@ -568,7 +567,7 @@ def _band_solve_checked(band: Array, b: Array, p: int, q: int, transpose: bool, 
     """``x = A^-1 b`` (``A^-T b`` if ``transpose``) and the residual of that solve, from the band rows of ``A``
     (trailing batch axes): LU, the triangular solves and the check's product in one function, so that under
     ``vmap`` (:func:`_batch_last`) the batch is moved last once, on the band and ``b``, not on each of the LU's
-    inputs and factors (one batch of 100 ``bend_45`` solves: see :class:`Banded`)."""
+    inputs and factors (1,000 ``bend_45`` solves: 0.80-0.84 s against 0.82-1.19 s, README's batch section)."""
     u_rows, l_cols = _band_lu(band, p, q, unroll)
     x = _band_lu_solve(u_rows, l_cols, b, transpose, unroll)
     product = _band_matvec(_band_transpose(band, p, q), q, x) if transpose else _band_matvec(band, p, x)
@@ -642,7 +641,7 @@ class Banded(_OneSolveLinearSolver):
         if _band_table(pat, p, q) is not None:
             # concrete pattern (the usual case): LU, solve and check in one batch-last function
             band = _band(state, values)
-            band0 = jax.lax.stop_gradient(band)  # the factorization is never differentiated: custom_linear_solve owns AD
+            band0 = jax.lax.stop_gradient(band)  # never differentiated: custom_linear_solve owns the derivatives
             band_t = _band_transpose(band, p, q) if transpose else None
 
             def solve_checked(b, t):
