@@ -37,11 +37,13 @@ thread is left to run the tasks and the program hangs with no CPU load (native s
 ``jax::ParallelBatchMap`` waiting on a ``BlockingCounter``; diagnosed 2026-12-25). corojax's forward programs call
 LAPACK one step after the other (each Newton correction, :func:`corojax.modes`), so their calls do not overlap, and
 none of its batched programs hung in our trials (100 repeated calls of a 4-item ``solve_static`` with ``cj.Dense()``
-and of its ``jax.grad``). A ``vmap`` over a program with independent dense solves can hang: a first version of
-:func:`corojax.linear_buckling`, whose forward-mode derivative ran triangular solves beside the primal ones, hung
-within 100 calls in 8 of 8 trials (20 elements, 4 items); the released one differentiates with matrix products only
-(100 calls without a hang in 3 of 3 trials), but a ``linear_buckling`` beside the ``jax.jvp`` of another in one
-vmapped program (two independent eigensolvers) hung in 3 of 3. Ways around it: ``linear_solver=cj.linalg.Banded()``
+and of its ``jax.grad``). A ``vmap`` over a program with independent dense solves can hang. A first version of
+:func:`corojax.linear_buckling` (20 elements, 4 items, 100 calls per trial) hung under its own forward-mode
+derivative (whose triangular solves ran beside the primal ones) and even without one in 1 of 2 trials (an LU beside
+the Cholesky). The released one has one chain of LAPACK calls, and derivatives made of matrix products: no hang in 7
+of 7 trials (the vmapped ``jax.jvp`` in 5, no derivative in 2) and in one trial of 60 calls of the vmapped
+``jax.value_and_grad``; but a ``linear_buckling`` beside the ``jax.jvp`` of another in one vmapped program (two
+independent chains) hung in 3 of 3, as the first version did in 8 of 8. Ways around it: ``linear_solver=cj.linalg.Banded()``
 (no LAPACK), ``jax.lax.map`` instead of ``jax.vmap`` (each call then has a batch of one and runs inline), or
 ``NPROC=1`` in the environment before JAX starts (one pool thread, no intra-op parallelism).
 
