@@ -43,9 +43,10 @@ derivative (whose triangular solves ran beside the primal ones) and even without
 the Cholesky). The released one has one chain of LAPACK calls, and derivatives made of matrix products: no hang in 7
 of 7 trials (the vmapped ``jax.jvp`` in 5, no derivative in 2) and in one trial of 60 calls of the vmapped
 ``jax.value_and_grad``; but a ``linear_buckling`` beside the ``jax.jvp`` of another in one vmapped program (two
-independent chains) hung in 3 of 3, as the first version did in 8 of 8. Ways around it: ``linear_solver=cj.linalg.Banded()``
-(no LAPACK), ``jax.lax.map`` instead of ``jax.vmap`` (each call then has a batch of one and runs inline), or
-``NPROC=1`` in the environment before JAX starts (one pool thread, no intra-op parallelism).
+independent chains) hung in 3 of 3, as the first version did in 8 of 8. Ways around it:
+``linear_solver=cj.linalg.Banded()`` (no LAPACK), ``jax.lax.map`` instead of ``jax.vmap`` (each call then has a batch
+of one and runs inline), or ``NPROC=1`` in the environment before JAX starts (one pool thread, no intra-op
+parallelism).
 
 **Chunks.** A batch (or a device's slice) of more than ``chunk_size`` items (default 100) runs as equal
 ``vmap``-ped chunks one after the other in the same program, so that a chunk's arrays stay in cache (16 % less
