@@ -52,14 +52,16 @@ def _linear_buckling(model: Model, k: int, tangent: AbstractTangent) -> Buckling
     zero = jnp.zeros((), model.dtype)
     f = assembly.external_force(model, model.q0, jnp.ones((), model.dtype))[model.dofs.free.array]
 
-    def tangent_along(eps, u1):
-        x, q = assembly.apply_increment(model, model.x0, model.q0, eps * u1)
-        return to_dense(pattern, assembly.tangent_values(model, x, q, eps, tangent))
+    def tangent_at(du, lam):
+        x, q = assembly.apply_increment(model, model.x0, model.q0, du)
+        return to_dense(pattern, assembly.tangent_values(model, x, q, lam, tangent))
 
-    K0 = tangent_along(zero, jnp.zeros_like(f))
+    # one evaluation of the tangent at rest and its linearization in (du, lam): K0 first (it fixes the direction
+    # u1 = K0^-1 f), then KG = dK along (u1, 1)
+    K0, dK = jax.linearize(tangent_at, jnp.zeros_like(f), zero)
     inv = _cholesky_inverse(0.5 * (K0 + K0.T))  # L^-1, K0 = L L^T
     u1 = inv.T @ (inv @ f)
-    KG = jax.jvp(lambda eps: tangent_along(eps, u1), (zero,), (jnp.ones_like(zero),))[1]
+    KG = dK(u1, jnp.ones_like(zero))
     scale = jnp.max(jnp.abs(KG))
     asymmetry = jnp.max(jnp.abs(KG - KG.T)) / jnp.where(scale > 0, scale, 1.0)
     KG = 0.5 * (KG + KG.T)
