@@ -19,6 +19,7 @@ from . import (  # noqa: E402
     io,
     linalg,
     meshes,
+    postprocess,
     progress,
     results,
     rotations,
@@ -46,6 +47,7 @@ from .compilation import enable_compilation_cache  # noqa: E402
 from .first_order import Diffrax  # noqa: E402
 from .linalg import AutoSolver, Dense, SparseDirect  # noqa: E402
 from .model import Model  # noqa: E402
+from .postprocess import SectionForces, reactions, section_forces  # noqa: E402
 from .progress import AbstractProgressMeter, NoProgressMeter, TextProgressMeter, TqdmProgressMeter  # noqa: E402
 from .scene import Scene  # noqa: E402
 from .sections import BeamSection, Material, SolidMaterial  # noqa: E402
@@ -65,6 +67,10 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
+    "SectionForces",
+    "reactions",
+    "section_forces",
+    "postprocess",
     "Buckling",
     "linear_buckling",
     "buckling",

@@ -522,6 +522,17 @@ def internal_force(x: Positions, q: Quaternions, ref: BeamReference, section: Be
     return k.rotate(p[None, :])[0]
 
 
+def end_forces(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> tuple[Vector12, Float[Array, "3 3"]]:
+    """Element end forces ``p = P^T H^T K_local d`` (12,) and the floating frame ``R_F`` (3, 3, columns e1 e2 e3).
+
+    ``p = (F_A, M_A, F_B, M_B)``: the forces and moments (N, N m) that the two nodes exert on the element, in
+    floating-frame axes; :func:`internal_force` is ``R_alpha p``. They are in equilibrium in the current
+    configuration (``F_A + F_B = 0``, ``M_A + M_B + L e1 x F_B = 0``); zero under any rigid motion.
+    """
+    k, _, _, _, p = _force_terms(x, q, ref, section)
+    return p, k.frame
+
+
 def _dLambdaT_m(theta: Float[Array, "3"], m: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """Closed-form ``d(Lambda(theta)^T m) / d theta`` (3, 3).
 
@@ -815,6 +826,18 @@ def linear_internal_force(
     """
     U, c = _linear_modes(q0, ref, section)
     return (c * (U @ _linear_displacement(x, q, x0, q0))) @ U
+
+
+def linear_end_forces(
+    x: Positions, q: Quaternions, x0: Positions, q0: Quaternions, ref: BeamReference, section: BeamSection
+) -> tuple[Vector12, Float[Array, "3 3"]]:
+    """End forces of the linear element ``K_local T0 delta`` (12,) in the element's rest axes, and those axes
+    ``R_E0`` (3, 3, columns e1 e2 e3): the small-rotation counterpart of :func:`end_forces` (``T0``, ``delta`` of
+    :func:`_linear_modes` and :func:`_linear_displacement`)."""
+    U, c = _linear_modes(q0, ref, section)
+    W, _ = _modes(ref, section)
+    f_local = (c * (U @ _linear_displacement(x, q, x0, q0))) @ W
+    return f_local, rot.quat_to_matrix(rot.quat_mul(q0[0], ref.q_offset[0]))
 
 
 def linear_strain_energy(
