@@ -31,7 +31,9 @@ def _check_state(fn: str, model: Model, x, q) -> None:
             raise ValueError(f"{fn}: {name} must have shape ({n}, {width}) for this model's {n} nodes, got {shape}")
 
 
-def reactions(model: Model, x: Float[Array, "nodes 3"], q: Float[Array, "nodes 4"], load_factor=1.0) -> Float[Array, "nodes 6"]:
+def reactions(
+    model: Model, x: Float[Array, "nodes 3"], q: Float[Array, "nodes 4"], load_factor=1.0
+) -> Float[Array, "nodes 6"]:
     """Support reactions of a static equilibrium, ``(n_nodes, 6)``: the force (N) and moment (N m) that the supports
     exert on each node, both in world axes; zero at the free dofs.
 

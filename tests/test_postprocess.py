@@ -81,7 +81,8 @@ def test_simply_supported_beam_midspan_moment_is_PL_over_4(kinematics):
     assert np.abs(local[..., 0]).max() < (1e-9 * P if kinematics == "linear" else 1.1 * slope * P / 2)
     # e1 along the chord: the rest axis (linear), within the slope of the deflected beam (co-rotational)
     e1 = np.asarray(sf.axes)[:, :, 0]
-    np.testing.assert_allclose(e1, np.tile([1.0, 0.0, 0.0], (n, 1)), atol=1e-12 if kinematics == "linear" else 1.1 * slope)
+    tol = 1e-12 if kinematics == "linear" else 1.1 * slope
+    np.testing.assert_allclose(e1, np.tile([1.0, 0.0, 0.0], (n, 1)), atol=tol)
 
 
 def test_end_forces_map_to_the_internal_force_vanish_under_rigid_motion_and_balance():

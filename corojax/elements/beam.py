@@ -522,7 +522,9 @@ def internal_force(x: Positions, q: Quaternions, ref: BeamReference, section: Be
     return k.rotate(p[None, :])[0]
 
 
-def end_forces(x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection) -> tuple[Vector12, Float[Array, "3 3"]]:
+def end_forces(
+    x: Positions, q: Quaternions, ref: BeamReference, section: BeamSection
+) -> tuple[Vector12, Float[Array, "3 3"]]:
     """Element end forces ``p = P^T H^T K_local d`` (12,) and the floating frame ``R_F`` (3, 3, columns e1 e2 e3).
 
     ``p = (F_A, M_A, F_B, M_B)``: the forces and moments (N, N m) that the two nodes exert on the element, in
