@@ -71,6 +71,7 @@ def _static_report(label: str, model, result, steps: int, tangent: str, second_o
         "tip_node": tip,
         "tip_position": x_tip.tolist(),
         "tip_displacement": u_tip.tolist(),
+        "reactions": _reactions(model, result),
         "wall_time_s": round(seconds, 3),
     }
     if args.plot:
@@ -85,6 +86,16 @@ def _static_report(label: str, model, result, steps: int, tangent: str, second_o
         f"  {status} at load factor {summary['load_factor']:.6g}; Newton iterations per step {summary['newton_iterations']}",
         f"  node {tip}: position {np.array2string(x_tip, precision=6)}  displacement {np.array2string(u_tip, precision=6)}",
     ])
+
+
+def _reactions(model, result) -> dict:
+    """``{node: [Fx, Fy, Fz, Mx, My, Mz]}`` (world axes) of every supported node at the solve's final state."""
+    import numpy as np
+
+    from corojax import postprocess
+
+    R = np.asarray(postprocess.reactions(model, result.x, result.q, result.load_factor))
+    return {str(i): R[i].tolist() for i in np.flatnonzero(postprocess.fixed_dofs(model).any(axis=1))}
 
 
 def _vtk(args, summary: dict, model, state=None, series=None) -> None:

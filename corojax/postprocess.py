@@ -18,7 +18,7 @@ from . import rotations as rot
 from .elements import beam as beam_element
 from .model import Model
 
-__all__ = ["SectionForces", "reactions", "section_forces"]
+__all__ = ["SectionForces", "fixed_dofs", "reactions", "section_forces"]
 
 
 def _check_state(fn: str, model: Model, x, q) -> None:
@@ -29,6 +29,14 @@ def _check_state(fn: str, model: Model, x, q) -> None:
         shape = getattr(a, "shape", None)
         if shape != (n, width):
             raise ValueError(f"{fn}: {name} must have shape ({n}, {width}) for this model's {n} nodes, got {shape}")
+
+
+def fixed_dofs(model: Model) -> np.ndarray:
+    """``(n_nodes, 6)`` bool, NumPy: the dofs held by supports (a point node's rotation slots are not dofs: False)."""
+    fixed = np.asarray(model.dofs.global_to_free.array).reshape(model.n_nodes, 6) < 0
+    if model.dofs.point is not None:
+        fixed[np.asarray(model.dofs.point.array), 3:] = False
+    return fixed
 
 
 def reactions(
@@ -47,10 +55,7 @@ def reactions(
     lam = jnp.asarray(load_factor, model.dtype)
     out_of_balance = assembly.internal_force(model, x, q) - assembly.external_force(model, q, lam)
     out_of_balance = out_of_balance.reshape(model.n_nodes, 6)
-    fixed = np.asarray(model.dofs.global_to_free.array).reshape(model.n_nodes, 6) < 0
-    if model.dofs.point is not None:  # a point node's rotation slots are not dofs
-        fixed[np.asarray(model.dofs.point.array), 3:] = False
-    r = jnp.where(fixed, out_of_balance, jnp.zeros_like(out_of_balance))
+    r = jnp.where(fixed_dofs(model), out_of_balance, jnp.zeros_like(out_of_balance))
     moment_world = jax.vmap(rot.quat_rotate)(q, r[:, 3:])
     return jnp.concatenate([r[:, :3], moment_world], axis=1)
 

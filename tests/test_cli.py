@@ -26,6 +26,11 @@ def test_run_bend_45_json_and_plot(tmp_path, capsys):
     assert out["success"] and out["elements"] == 8
     tip = out["tip_position"]
     assert abs(tip[2] - 53.37) / 53.37 < 0.02  # Simo & Vu-Quoc: z = 53.37 at P = 600
+    # the clamp (node 0) holds the tip force P = 600 along z, and its moment about the root in the deformed shape
+    assert list(out["reactions"]) == ["0"]
+    root = np.asarray(out["reactions"]["0"])
+    np.testing.assert_allclose(root[:3], [0.0, 0.0, -600.0], atol=1e-6)
+    np.testing.assert_allclose(root[3:], -np.cross(tip, [0.0, 0.0, 600.0]), atol=1e-5)
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the VTK file: 9 reference points, 8 lines, displacement (and rotation) fields reaching the summary's tip
     assert out["vtk"] == str(vtu)
