@@ -325,6 +325,36 @@ class Scene:
             (node, _vector(force, 3, f"force on node {node}"), _vector(moment, 3, f"moment on node {node}"))
         )
 
+    def add_line_load(self, nodes: Sequence[int], force_per_length=(0.0, 0.0, 0.0)) -> None:
+        """Dead uniform distributed force (3,) in N per metre of rest length, world axes, scaled by the load factor,
+        on the beams joining consecutive nodes of ``nodes`` (e.g. the ids returned by ``add_beam_line`` or
+        ``add_beam_polyline``).
+
+        Lumped: each beam's resultant ``w L0`` goes half to each of its two nodes, as dead nodal forces (what a
+        scene file then stores). Its resultant and its moment about any point are those of the uniform load, and so
+        are the bending moments at the nodes of a statically determinate structure; the fixed-end moments
+        ``w L0^2 / 12`` of a consistent load are left out, so within each beam the deflection is that of the nodal
+        loads (refine the mesh where that matters)."""
+        ids = [self._node_id(n, "add_line_load") for n in nodes]
+        if len(ids) < 2:
+            raise ValueError(f"add_line_load needs the ids of two or more nodes along beams, got {len(ids)}")
+        joined = set()
+        for conn, _, _ in self._beam_blocks:
+            joined.update(map(tuple, conn.tolist()))
+        w = _vector(force_per_length, 3, "add_line_load force_per_length")
+        for a, b in zip(ids[:-1], ids[1:]):
+            if (a, b) not in joined and (b, a) not in joined:
+                raise ValueError(f"add_line_load: nodes {a} and {b} are not joined by a beam (give the nodes of a "
+                                 "beam line in order)")
+            xa, xb = self._position(a), self._position(b)
+            if isinstance(xa, np.ndarray) and isinstance(xb, np.ndarray) and isinstance(w, np.ndarray):
+                half = 0.5 * float(np.linalg.norm(xb - xa)) * w
+            else:
+                half = 0.5 * jnp.linalg.norm(jnp.asarray(xb) - jnp.asarray(xa)) * jnp.asarray(w)
+            zero = np.zeros(3)
+            self._loads.append((a, half, zero))
+            self._loads.append((b, half, zero))
+
     def add_follower_load(self, node: int, force=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0.0)) -> None:
         """Follower nodal force and moment, scaled by the load factor, that turn with the node (a pressure, a
         thrust, a torque motor): given in world axes at rest, they are carried by the node's rotation from rest, so

@@ -166,3 +166,44 @@ def test_refusals():
         cj.reactions("model", model.x0, model.q0)
     # the rest state: no forces anywhere
     assert float(jnp.abs(cj.section_forces(model, model.x0, model.q0).local).max()) == 0.0
+
+
+def test_line_load_on_a_simply_supported_beam():
+    """``Scene.add_line_load``: a simply supported beam (20 elements) under a uniform load w: reactions w L / 2,
+    bending moment w L^2 / 8 at midspan (exact at the nodes for lumped loads), midspan deflection within 0.3 % of
+    5 w L^4 / (384 E I) (linear kinematics); the deflection is linear in w (``jax.grad`` through a traced load);
+    nodes not joined by a beam are refused."""
+    L, w, n = 2.0, 50.0, 20
+
+    def build(load):
+        sc = cj.Scene()
+        ids = sc.add_beam_line([0.0, 0.0, 0.0], [L, 0.0, 0.0], n=n, section=SEC, up=(0.0, 0.0, 1.0))
+        sc.fix(ids[0], "x y z rx")
+        sc.fix(ids[-1], "y z")
+        sc.add_line_load(ids, force_per_length=jnp.stack([0.0 * load, 0.0 * load, -load]))
+        return sc.build(kinematics="linear"), ids
+
+    model, ids = build(w)
+    res = cj.solve_static(model, steps=1)
+    R = np.asarray(cj.reactions(model, res.x, res.q))
+    np.testing.assert_allclose(R[ids[0], :3], [0.0, 0.0, w * L / 2], atol=1e-9)
+    np.testing.assert_allclose(R[ids[-1], :3], [0.0, 0.0, w * L / 2], atol=1e-9)
+    world = np.asarray(cj.section_forces(model, res.x, res.q).world())
+    np.testing.assert_allclose(world[n // 2 - 1, 1, 4], -w * L**2 / 8, rtol=1e-9)
+    deflection = -float(res.x[ids[n // 2], 2])
+    exact = 5.0 * w * L**4 / (384.0 * float(SEC.E * SEC.Iy))
+    print(f"\nmidspan deflection {deflection:.6e}, 5 w L^4 / 384 EI = {exact:.6e}")
+    np.testing.assert_allclose(deflection, exact, rtol=3e-3)
+
+    def midspan(load):
+        m, _ = build(load)
+        return -cj.solve_static(m, steps=1).x[ids[n // 2], 2]
+
+    np.testing.assert_allclose(float(jax.grad(midspan)(w)), deflection / w, rtol=1e-9)
+
+    sc = cj.Scene()
+    a = sc.add_beam_line([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], n=2, section=SEC)
+    with pytest.raises(ValueError, match="not joined by a beam"):
+        sc.add_line_load([a[0], a[2]], (0.0, 0.0, -1.0))
+    with pytest.raises(ValueError, match="two or more nodes"):
+        sc.add_line_load([a[0]], (0.0, 0.0, -1.0))
