@@ -57,6 +57,9 @@ dofs = "all"
 [[loads]]                              # dead nodal force and moment, world axes, scaled by the load factor
 node = "left[-1]"
 force = [1.0e3, 0.0, 0.0]
+[[line_loads]]                         # dead uniform load per metre on a named line (or nodes = [refs] along
+line = "left"                          #   beams), lumped at its nodes: Scene.add_line_load
+force_per_length = [0.0, 0.0, -10.0]
 [[follower_loads]]                     # force and moment that turn with the node (world axes at rest)
 node = "left[-1]"
 force = [0.0, 0.0, -1.0e2]
@@ -110,7 +113,7 @@ ANALYSES = {
     "dynamic": {"t_end", "dt", "alpha", "mass", "damping", "save_every", "tol", "max_iterations"},
 }
 _TOP = {"title", "gravity", "sections", "materials", "nodes", "lines", "polylines", "arcs", "beams", "solids", "ties",
-        "supports", "loads", "follower_loads", "masses", "velocities", "rigid_velocity", "analysis"}
+        "supports", "loads", "line_loads", "follower_loads", "masses", "velocities", "rigid_velocity", "analysis"}
 _KEYS = {
     "nodes": ({"x"}, {"name", "q", "point"}),
     "lines": ({"start", "end", "section"}, {"name", "n", "up"}),
@@ -122,6 +125,7 @@ _KEYS = {
     "supports": (set(), {"node", "nodes", "dofs"}),
     "loads": ({"node"}, {"force", "moment"}),
     "follower_loads": ({"node"}, {"force", "moment"}),
+    "line_loads": ({"force_per_length"}, {"line", "nodes"}),
     "masses": ({"node", "mass"}, {"inertia"}),
     "velocities": ({"node"}, {"v", "w"}),
     "rigid_velocity": (set(), {"velocity", "angular_velocity", "center"}),
@@ -311,6 +315,22 @@ class _Reader:
                 sc.fix(self.ref(r, where), t.get("dofs", "all"))
         for where, t in self.items("loads"):
             sc.add_load(self.ref(t["node"], where), force=t.get("force", (0.0, 0.0, 0.0)), moment=t.get("moment", (0.0, 0.0, 0.0)))
+        for where, t in self.items("line_loads"):
+            if ("line" in t) == ("nodes" in t):
+                raise ValueError(f"{where}: give either line (the name of a line, polyline or arc) or nodes")
+            if "line" in t:
+                if t["line"] not in self.groups:
+                    raise ValueError(f"{where}: unknown line {t['line']!r} (named lines, polylines and arcs: "
+                                     f"{', '.join(sorted(self.groups)) or 'none'})")
+                ids = self.groups[t["line"]]
+            else:
+                if not isinstance(t["nodes"], list):
+                    raise ValueError(f"{where}: nodes must be a list of node references")
+                ids = [self.ref(r, where) for r in t["nodes"]]
+            try:
+                sc.add_line_load(ids, t["force_per_length"])
+            except ValueError as err:
+                raise ValueError(f"{where}: {err}") from None
         for where, t in self.items("follower_loads"):
             try:
                 sc.add_follower_load(self.ref(t["node"], where), force=t.get("force", (0.0, 0.0, 0.0)),

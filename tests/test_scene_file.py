@@ -187,3 +187,37 @@ def test_missing_file_and_traced_values():
 
     with pytest.raises(ValueError, match="traced value"):
         jax.jit(write_traced)(1e7)
+
+
+def test_line_loads_build_what_add_line_load_builds():
+    """``[[line_loads]]`` on a named line or on listed nodes gives the nodal forces of ``Scene.add_line_load``;
+    an unknown line and a pair of nodes without a beam are refused, naming the entry."""
+    head = """
+[sections.s]
+shape = "rectangle"
+E = 1.0e7
+nu = 0.3
+width = 0.1
+height = 0.2
+[[lines]]
+name = "girder"
+start = [0.0, 0.0, 0.0]
+end = [3.0, 0.0, 1.0]
+n = 3
+section = "s"
+"""
+    by_name = head + "[[line_loads]]\nline = 'girder'\nforce_per_length = [0.0, 2.0, -10.0]\n"
+    by_nodes = head + "[[line_loads]]\nnodes = ['girder[0]', 'girder[1]']\nforce_per_length = [0.0, 0.0, -4.0]\n"
+    sec = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=0.1, height=0.2)
+    for text, nodes, w in ((by_name, slice(None), (0.0, 2.0, -10.0)), (by_nodes, slice(0, 2), (0.0, 0.0, -4.0))):
+        sc = cj.Scene()
+        ids = sc.add_beam_line([0.0, 0.0, 0.0], [3.0, 0.0, 1.0], n=3, section=sec)
+        sc.add_line_load(ids[nodes], force_per_length=w)
+        model = scene_file.read(text)[0].build()
+        _same_models(model, sc.build())
+        total = np.asarray(model.force).sum(axis=0)  # the lumped loads sum to w times the loaded length
+        np.testing.assert_allclose(total, np.asarray(w) * np.sqrt(10.0) * (1.0 if nodes == slice(None) else 1 / 3))
+    with pytest.raises(ValueError, match=r"\[\[line_loads\]\] #1: unknown line 'beam'"):
+        scene_file.read(head + "[[line_loads]]\nline = 'beam'\nforce_per_length = [0.0, 0.0, -1.0]\n")
+    with pytest.raises(ValueError, match=r"\[\[line_loads\]\] #1: add_line_load: nodes 0 and 2 are not joined"):
+        scene_file.read(head + "[[line_loads]]\nnodes = [0, 2]\nforce_per_length = [0.0, 0.0, -1.0]\n")
