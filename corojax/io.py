@@ -8,7 +8,9 @@ Written fields (per point, all nodes):
 
 Per cell (solid elements; zero on beams): ``strain`` and ``stress`` ``(e, 6)`` at the element centroid in world
 axes, components ``[xx, yy, zz, xy, yz, xz]`` (tensor shears: ParaView's symmetric-tensor order), from
-:meth:`~corojax.elements.solid.AbstractSolid.strain_stress`; ``von_mises`` ``(e,)``.
+:meth:`~corojax.elements.solid.AbstractSolid.strain_stress`; ``von_mises`` ``(e,)``. Per cell (beams; zero on
+solids): ``section_forces_A`` and ``section_forces_B`` ``(e, 6)``, the axial force, shears, torque and bending
+moments ``(N, V2, V3, T, M2, M3)`` at the beam's two ends in its axes (:func:`corojax.section_forces`).
 
 Cell blocks: beams as ``line`` cells, then one block per solid group (``tetra``, ``tetra10``, ``hexahedron``,
 ``hexahedron20``: meshio's names, VTK node orders). Writes are atomic: a temporary file in the target folder,
@@ -28,6 +30,7 @@ from jaxtyping import Array, Float
 from . import rotations as rot
 from ._atomic import atomic_write
 from .model import Model
+from .postprocess import section_forces
 
 __all__ = ["write_vtk", "write_pvd", "read_mesh", "to_meshio", "CELL_NAMES"]
 
@@ -61,7 +64,8 @@ def _fields(model: Model, x, q):
         eps, sig = jax.vmap(g.element.strain_stress)(x[conn], model.x0[conn], g.material)
         groups.append((_voigt(eps), _voigt(sig), _von_mises(sig)))
     dq = jax.vmap(lambda a, b: rot.quat_mul(a, rot.quat_conj(b)))(q, model.q0)
-    return jax.vmap(rot.quat_log)(dq), groups
+    beams = None if model.beams is None else section_forces(model, x, q).local
+    return jax.vmap(rot.quat_log)(dq), groups, beams
 
 
 def to_meshio(model: Model, x: Float[Array, "nodes 3"] | None = None, q: Float[Array, "nodes 4"] | None = None):
@@ -71,24 +75,29 @@ def to_meshio(model: Model, x: Float[Array, "nodes 3"] | None = None, q: Float[A
 
     x = model.x0 if x is None else jnp.asarray(x, model.dtype)
     q = model.q0 if q is None else jnp.asarray(q, model.dtype)
-    rotation, groups = _fields(model, x, q)
-    cells, strain, stress, mises = [], [], [], []
+    rotation, groups, beam_forces = _fields(model, x, q)
+    cells, strain, stress, mises, end_a, end_b = [], [], [], [], [], []
     if model.beams is not None:
         k = model.beams.count
         cells.append(("line", model.beams.nodes.array))
         strain.append(np.zeros((k, 6)))
         stress.append(np.zeros((k, 6)))
         mises.append(np.zeros(k))
+        end_a.append(np.asarray(beam_forces[:, 0], np.float64))
+        end_b.append(np.asarray(beam_forces[:, 1], np.float64))
     for g, (eps, sig, vm) in zip(model.solids, groups):
         cells.append((CELL_NAMES[g.name], g.nodes.array))
         strain.append(np.asarray(eps))
         stress.append(np.asarray(sig))
         mises.append(np.asarray(vm))
+        end_a.append(np.zeros((g.count, 6)))
+        end_b.append(np.zeros((g.count, 6)))
     return meshio.Mesh(
         np.asarray(model.x0, dtype=np.float64),
         cells,
         point_data={"displacement": np.asarray(x - model.x0, np.float64), "rotation": np.asarray(rotation, np.float64)},
-        cell_data={"strain": strain, "stress": stress, "von_mises": mises},
+        cell_data={"strain": strain, "stress": stress, "von_mises": mises, "section_forces_A": end_a,
+                   "section_forces_B": end_b},
     )
 
 

@@ -38,6 +38,12 @@ def test_run_bend_45_json_and_plot(tmp_path, capsys):
     assert mesh.points.shape == (9, 3) and mesh.cells[0].type == "line" and len(mesh.cells[0].data) == 8
     assert "rotation" in mesh.point_data
     np.testing.assert_allclose(mesh.points[-1] + mesh.point_data["displacement"][-1], tip, rtol=1e-12)
+    # the beams' section forces: the tip force alone at the free end, the clamp's moment at the root
+    end_a, end_b = mesh.cell_data["section_forces_A"][0], mesh.cell_data["section_forces_B"][0]
+    assert end_a.shape == end_b.shape == (8, 6)
+    np.testing.assert_allclose(np.linalg.norm(end_b[-1, :3]), 600.0, rtol=1e-9)
+    assert np.abs(end_b[-1, 3:]).max() < 1e-6
+    np.testing.assert_allclose(np.linalg.norm(end_a[0, 3:]), np.linalg.norm(root[3:]), rtol=1e-9)
 
 
 def test_list_and_bad_input(capsys):
