@@ -638,7 +638,7 @@ class Banded(_OneSolveLinearSolver):
         pat, p, q = state.pattern, state.lower, state.upper
         _check_inputs("Banded", pat, values, rhs, (jnp.float32, jnp.float64))
         unroll, rtol = self.unroll, self.singular_rtol
-        if _band_table(pat, p, q) is not None:
+        if not (_is_tracer(pat.rows) or _is_tracer(pat.cols)):
             # concrete pattern (the usual case): LU, solve and check in one batch-last function
             band = _band(state, values)
             band0 = jax.lax.stop_gradient(band)  # never differentiated: custom_linear_solve owns the derivatives
