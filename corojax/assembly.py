@@ -379,3 +379,23 @@ def apply_increment(model: Model, x: Positions, q: Quaternions, du_free: Float[A
     du = expand_free(model, du_free)
     q_new = jax.vmap(lambda qi, phi: rot.quat_mul(qi, rot.quat_exp(phi)))(q, du[:, 3:])
     return x + du[:, :3], q_new
+
+
+def support_state(model: Model, x: Positions, q: Quaternions, load_factor) -> tuple[Positions, Quaternions]:
+    """``(x, q)`` with the prescribed support motion of ``model.supports`` put in at ``load_factor``: the fixed
+    translation dofs of those nodes at ``x0 + lam displacement``, the turned nodes' frames at
+    ``exp(lam rotation) q0`` (world axes); everything else unchanged. ``(x, q)`` as given when there is none."""
+    sm = model.supports
+    if sm is None:
+        return x, q
+    nodes = sm.nodes.array
+    fixed = (np.asarray(model.dofs.global_to_free.array).reshape(model.n_nodes, 6) < 0)[nodes, :3]
+    lam = jnp.asarray(load_factor, x.dtype)
+    x = x.at[nodes].set(jnp.where(fixed, model.x0[nodes] + lam * sm.displacement, x[nodes]))
+    turned = np.flatnonzero(sm.turned.array)
+    if turned.size:
+        q_turned = jax.vmap(lambda r, q0: rot.quat_mul(rot.quat_exp(lam * r), q0))(
+            sm.rotation[turned], model.q0[nodes[turned]]
+        )
+        q = q.at[nodes[turned]].set(q_turned)
+    return x, q

@@ -1434,6 +1434,8 @@ def simulate(
     """
     if not isinstance(model, Model):
         raise ValueError(f"simulate expects a Model from Scene.build(), got {type(model).__name__}")
+    validation.refuse_support_motion(model, "simulate", "move supports in time with simulate(..., motion="
+                                     "cj.PrescribedMotion(...)), or build the scene without them")
     t_end, dt = float(t_end), float(dt)
     if not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end must be positive and finite, got {t_end}")

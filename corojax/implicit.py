@@ -7,8 +7,10 @@ the state in the increment coordinates of ``design.md``,
     x = xb(theta) + dx,    q = qb(theta) exp(dphi)          (dphi in node axes, only on free dofs)
 
 with the base state ``(xb, qb)`` equal to ``(x*, q*)`` at the solved ``theta``, except that supported dofs follow
-the model: fixed translations are ``x* + (x0(theta) - x0*)``; nodes with a fixed rotation dof carry
-``q0(theta) q0*^-1 q*`` (a support that turns turns the node with it; a hinge keeps its free angle). The implicit
+the model: fixed translations are ``x* + (s(theta) - s*)`` with ``s = x0 + lam d`` (``d`` a prescribed support
+displacement, zero by default); nodes with a fixed rotation dof carry ``S(theta) S*^-1 q*`` with ``S = q0`` or, for a
+prescribed support rotation ``a``, ``exp(lam a) q0`` (a support that turns turns the node with it; a hinge keeps
+its free angle). The implicit
 function theorem gives the derivative of the increment ``u = (dx, dphi)`` at ``u = 0``,
 
     du/dtheta = -K^-1 dr/dtheta,     K = dr/du   (the EXACT tangent: ExactTangent + load stiffness),
@@ -44,16 +46,19 @@ from .tangents import ExactTangent
 __all__ = ["equilibrium"]
 
 
-def _base_state(model: Model, x_star, q_star, x0_star, q0_star):
-    """State with the supported dofs following ``model.x0, model.q0`` (equal to ``(x*, q*)`` when ``model`` is the
-    solved one): fixed translations shift with ``x0``, nodes with a fixed rotation dof are turned by
-    ``q0 q0*^-1`` (module docstring)."""
+def _base_state(model: Model, x_star, q_star, model_star: Model, lam):
+    """State with the supported dofs following the supports of ``model`` at load factor ``lam`` (equal to
+    ``(x*, q*)`` when ``model`` is the solved ``model_star``): fixed translations shift with ``x0`` and the prescribed
+    support displacements, nodes with a fixed rotation dof are turned by ``s s*^-1`` with ``s`` the support frame
+    (``q0``, or ``exp(lam rotation) q0`` for a prescribed rotation; module docstring)."""
     fixed = model.dofs.global_to_free.array.reshape(model.n_nodes, 6) < 0
-    x = x_star + jnp.asarray(fixed[:, :3], model.dtype) * (model.x0 - x0_star)
+    xs, qs = assembly.support_state(model, model.x0, model.q0, lam)
+    xs_star, qs_star = assembly.support_state(model_star, model_star.x0, model_star.q0, lam)
+    x = x_star + jnp.asarray(fixed[:, :3], model.dtype) * (xs - xs_star)
     turned = np.nonzero(fixed[:, 3:].any(axis=1))[0]
     q = q_star
     if turned.size:
-        turn = jax.vmap(lambda a, b: rot.quat_mul(a, rot.quat_conj(b)))(model.q0[turned], q0_star[turned])
+        turn = jax.vmap(lambda a, b: rot.quat_mul(a, rot.quat_conj(b)))(qs[turned], qs_star[turned])
         q = q.at[turned].set(jax.vmap(rot.quat_mul)(turn, q_star[turned]))
     return x, q
 
@@ -119,7 +124,7 @@ def _equilibrium_jvp(primals, tangents):
     du0 = jnp.zeros((model.dofs.n_free,), model.dtype)
 
     def state(m, du):
-        xb, qb = _base_state(m, x_star, q_star, model.x0, model.q0)
+        xb, qb = _base_state(m, x_star, q_star, model, lam)
         return assembly.apply_increment(m, xb, qb, du)
 
     def residual(m):

@@ -19,7 +19,8 @@ from .linalg import SparsityPattern
 from .sections import BeamSection, Material
 
 __all__ = [
-    "StaticArray", "BeamGroup", "SolidGroup", "TieGroup", "FollowerLoads", "DofMap", "Model", "DOF_NAMES", "KINEMATICS",
+    "StaticArray", "BeamGroup", "SolidGroup", "TieGroup", "FollowerLoads", "SupportMotion", "DofMap", "Model",
+    "DOF_NAMES", "KINEMATICS",
 ]
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
@@ -127,6 +128,26 @@ class FollowerLoads(eqx.Module):
     moment: Float[Array, "k 3"]
 
 
+class SupportMotion(eqx.Module):
+    """Prescribed motion of supported dofs in statics (``Scene.fix(node, dofs, displacement=..., rotation=...)``),
+    scaled by the load factor ``lam`` like the loads: at ``lam`` the fixed translation dofs of node ``nodes[i]`` sit
+    at ``x0 + lam displacement[i]`` and, where ``turned[i]`` (all three rotation dofs fixed), its frame is
+    ``exp(lam rotation[i]) q0`` (a rotation about world axes; :func:`corojax.assembly.support_state`).
+
+    **Fields:**
+    - ``nodes``: static ``(k,)`` ids of the nodes with a prescribed motion, each once, increasing.
+    - ``displacement``: ``(k, 3)`` displacement in world axes at load factor 1 [length]; its components along free
+      dofs are not used (``Scene.build`` refuses nonzero ones).
+    - ``rotation``: ``(k, 3)`` rotation vector in world axes at load factor 1 [rad] (zero rows where not ``turned``).
+    - ``turned``: static ``(k,)`` bool, the nodes whose rotation is prescribed.
+    """
+
+    nodes: StaticArray = eqx.field(static=True)
+    displacement: Float[Array, "k 3"]
+    rotation: Float[Array, "k 3"]
+    turned: StaticArray = eqx.field(static=True)
+
+
 class DofMap(eqx.Module):
     """Static numbering of the degrees of freedom.
 
@@ -198,6 +219,8 @@ class Model(eqx.Module):
     - ``followers``: :class:`FollowerLoads` or ``None`` (``Scene.add_follower_load``: loads that turn with their
       nodes, scaled by the load factor like ``force`` and ``moment``; ``None``: nothing of them is compiled).
     - ``dofs``: :class:`DofMap` (static numbering, eliminated supports, sparsity pattern).
+    - ``supports``: :class:`SupportMotion` or ``None``: prescribed displacements and rotations of supported dofs,
+      applied by :func:`corojax.solve_static` (``None``: supports stay at rest and nothing of them is compiled).
     - ``length_scale``: characteristic length (diagonal of the bounding box), used by tolerances.
     - ``kinematics``: static, ``"corotational"`` (default) or ``"linear"`` (``Scene.build(kinematics=...)``): the
       internal forces, their tangents, the stiffness damping and the strain energy of the beams and solids. Linear:
@@ -221,6 +244,7 @@ class Model(eqx.Module):
     ties: TieGroup | None = None
     kinematics: str = eqx.field(static=True, default="corotational")
     followers: FollowerLoads | None = None
+    supports: SupportMotion | None = None
 
     @property
     def n_nodes(self) -> int:

@@ -22,7 +22,9 @@ from .elements import beam as beam_element
 from .elements.hexa import Hexa8, Hexa20
 from .elements.solid import AbstractSolid
 from .elements.tetra import Tetra4, Tetra10
-from .model import DOF_NAMES, KINEMATICS, BeamGroup, DofMap, FollowerLoads, Model, SolidGroup, StaticArray, TieGroup
+from .model import (
+    DOF_NAMES, KINEMATICS, BeamGroup, DofMap, FollowerLoads, Model, SolidGroup, StaticArray, SupportMotion, TieGroup,
+)
 from .sections import INERTIA_FIELDS, BeamSection, Material
 
 __all__ = ["Scene"]
@@ -134,6 +136,8 @@ class Scene:
         self._beam_blocks: list[tuple[np.ndarray, BeamSection, object]] = []  # (conn (k, 2), section, up (3,))
         self._n_beams = 0
         self._fixed: dict[int, set[int]] = {}
+        # node -> (displacement (3,) or None, rotation (3,) or None): Scene.fix(..., displacement=, rotation=)
+        self._support_motion: dict[int, tuple[object, object]] = {}
         self._loads: list[tuple[int, object, object]] = []
         self._followers: list[tuple[int, object, object]] = []  # (node, force, moment): world axes at rest
         self._gravity: list = []
@@ -300,10 +304,18 @@ class Scene:
         return ids
 
     # ------------------------------------------------------------------ supports and loads
-    def fix(self, node: int, dofs: str | Sequence[str] = "all") -> None:
+    def fix(self, node: int, dofs: str | Sequence[str] = "all", *, displacement=None, rotation=None) -> None:
         """Fix dofs of ``node``: ``"all"`` or names among ``x y z rx ry rz`` (a string or a list).
 
-        Rotational dofs are increments in the node frame (= world axes at rest for default node frames)."""
+        Rotational dofs are increments in the node frame (= world axes at rest for default node frames).
+
+        A support may also move, in statics (:func:`corojax.solve_static`), scaled by the load factor ``lam`` like
+        the loads: ``displacement`` (3,) in world axes moves the node's fixed translation dofs to ``x0 + lam
+        displacement`` (its components along dofs left free must be 0); ``rotation`` (3,), a rotation vector in
+        world axes [rad], turns the node's frame to ``exp(lam rotation) q0`` and needs all of ``rx ry rz`` fixed.
+        Both are given once per node (in one call; other calls may fix more dofs of it). The reactions
+        (:func:`corojax.reactions`) are the forces that hold the support where it was put.
+        """
         node = self._node_id(node, "fix")
         names = dofs.split() if isinstance(dofs, str) else list(dofs)
         point = self.is_point(node)
@@ -314,6 +326,15 @@ class Scene:
                 raise ValueError(f"fix(node {node}): unknown dof name {name!r}; use 'all' or any of {' '.join(DOF_NAMES)}")
             if point and name in DOF_NAMES[3:]:
                 raise ValueError(f"fix(node {node}): {name!r} is a rotation, but node {node} is a point node (dofs x y z)")
+        if displacement is not None or rotation is not None:
+            if node in self._support_motion:
+                raise ValueError(f"fix(node {node}): node {node} already has a prescribed displacement or rotation; "
+                                 "give both in one call")
+            if rotation is not None and point:
+                raise ValueError(f"fix(node {node}): a rotation, but node {node} is a point node (dofs x y z)")
+            d = None if displacement is None else _vector(displacement, 3, f"support displacement of node {node}")
+            r = None if rotation is None else _vector(rotation, 3, f"support rotation of node {node}")
+            self._support_motion[node] = (d, r)
         self._fixed.setdefault(node, set()).update(DOF_NAMES.index(n) for n in names)
 
     def add_load(self, node: int, force=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0.0)) -> None:
@@ -652,6 +673,7 @@ class Scene:
             ties=ties,
             kinematics=kinematics,
             followers=self._build_followers(Q, dtype),
+            supports=self._build_support_motion(dtype),
         )
 
     def _input_dtypes(self):
@@ -672,8 +694,43 @@ class Scene:
         yield from (("gravity", jnp.result_type(g)) for g in self._gravity)
         for node, m, J in self._masses:
             yield from ((f"mass at node {node}", jnp.result_type(m)), (f"inertia at node {node}", jnp.result_type(J)))
+        for node, (d, r) in self._support_motion.items():
+            yield from ((f"support {what} of node {node}", jnp.result_type(v))
+                        for what, v in (("displacement", d), ("rotation", r)) if v is not None)
         for node, (v, w) in self._velocities.items():
             yield from ((f"velocity of node {node}", jnp.result_type(v)), (f"angular velocity of node {node}", jnp.result_type(w)))
+
+    def _build_support_motion(self, dtype) -> SupportMotion | None:
+        """The prescribed support displacements and rotations (``fix(..., displacement=, rotation=)``); None without.
+        Refuses a nonzero (concrete) displacement along a free dof and a rotation of a node whose rotations are not
+        all fixed."""
+        if not self._support_motion:
+            return None
+        nodes = np.array(sorted(self._support_motion), dtype=np.int64)
+        zero = np.zeros(3)
+        disp, rots, turned = [], [], []
+        for node in nodes:
+            d, r = self._support_motion[int(node)]
+            fixed = self._fixed[int(node)]
+            if d is not None:
+                c = _concrete(d)
+                free = [DOF_NAMES[k] for k in range(3) if k not in fixed and (c is None or c[k] != 0.0)]
+                if c is not None and free:
+                    raise ValueError(
+                        f"node {node}: the support displacement {tuple(float(v) for v in c)} moves {' '.join(free)}, "
+                        f"which is not fixed: fix it too, or give that component as 0"
+                    )
+            if r is not None and not {3, 4, 5} <= fixed:
+                missing = " ".join(DOF_NAMES[k] for k in (3, 4, 5) if k not in fixed)
+                raise ValueError(f"node {node}: a support rotation needs all of rx ry rz fixed ({missing} free)")
+            disp.append(zero if d is None else d)
+            rots.append(zero if r is None else r)
+            turned.append(r is not None)
+        def stack(vs):
+            return _stack_blocks([v[None] if isinstance(v, np.ndarray) else jnp.reshape(v, (1, 3)) for v in vs], dtype)
+
+        return SupportMotion(nodes=StaticArray(nodes), displacement=stack(disp), rotation=stack(rots),
+                             turned=StaticArray(np.array(turned, dtype=bool)))
 
     def _build_masses(self, n_nodes: int, dtype):
         mass = jnp.zeros((n_nodes,), dtype)

@@ -51,9 +51,9 @@ material = "steel"
 node = "base"
 points = ["block[0]", "block[1]", "block[2]"]
 
-[[supports]]                           # node (or nodes = [...]) and dofs: "all" or names among x y z rx ry rz
-node = "base"
-dofs = "all"
+[[supports]]                           # node (or nodes = [...]) and dofs: "all" or names among x y z rx ry rz;
+node = "base"                          # optional displacement = [dx, dy, dz] and rotation = [ax, ay, az] (world
+dofs = "all"                           # axes, scaled by the load factor in statics: a support that moves)
 [[loads]]                              # dead nodal force and moment, world axes, scaled by the load factor
 node = "left[-1]"
 force = [1.0e3, 0.0, 0.0]
@@ -122,7 +122,7 @@ _KEYS = {
     "beams": ({"section"}, {"nodes", "connectivity", "up"}),
     "solids": ({"element", "material"}, {"nodes", "connectivity"}),
     "ties": ({"node", "points"}, {"stiffness"}),
-    "supports": (set(), {"node", "nodes", "dofs"}),
+    "supports": (set(), {"node", "nodes", "dofs", "displacement", "rotation"}),
     "loads": ({"node"}, {"force", "moment"}),
     "follower_loads": ({"node"}, {"force", "moment"}),
     "line_loads": ({"force_per_length"}, {"line", "nodes"}),
@@ -312,7 +312,11 @@ class _Reader:
             if ("node" in t) == ("nodes" in t):
                 raise ValueError(f"{where}: give either node or nodes")
             for r in [t["node"]] if "node" in t else t["nodes"]:
-                sc.fix(self.ref(r, where), t.get("dofs", "all"))
+                try:
+                    sc.fix(self.ref(r, where), t.get("dofs", "all"), displacement=t.get("displacement"),
+                           rotation=t.get("rotation"))
+                except ValueError as err:
+                    raise ValueError(f"{where}: {err}") from None
         for where, t in self.items("loads"):
             sc.add_load(self.ref(t["node"], where), force=t.get("force", (0.0, 0.0, 0.0)), moment=t.get("moment", (0.0, 0.0, 0.0)))
         for where, t in self.items("line_loads"):
@@ -578,6 +582,11 @@ def dumps(scene, analysis: dict | None = None) -> str:
             lines.append(f"stiffness = {_value(float(c) if c.ndim == 0 else c)}")
     for node, dofs in sorted(scene._fixed.items()):
         lines += ["", "[[supports]]", f"node = {node}", f"dofs = {_value(' '.join(DOF_NAMES[d] for d in sorted(dofs)))}"]
+        d, r = scene._support_motion.get(node, (None, None))
+        if d is not None:
+            lines.append(f"displacement = {_value(_concrete(d, 'support displacement'))}")
+        if r is not None:
+            lines.append(f"rotation = {_value(_concrete(r, 'support rotation'))}")
     for node, f, m in scene._loads:
         lines += ["", "[[loads]]", f"node = {node}", f"force = {_value(_concrete(f, 'force'))}",
                   f"moment = {_value(_concrete(m, 'moment'))}"]

@@ -88,9 +88,18 @@ class _Outcome(eqx.Module):
 
 
 def _force_scale(model: Model) -> Array:
-    """Norm of the reference load on the free dofs (at load factor 1), or 1 when there is no load."""
-    f_ref = assembly.external_force(model, model.q0, jnp.asarray(1.0, model.dtype))[model.dofs.free.array]
+    """Norm of the reference load on the free dofs (at load factor 1), or 1 when there is no load. With a
+    prescribed support motion, the larger of it and the norm of ``dr/dlam`` at rest (the free-dof forces of the
+    support motion at load factor 1, by its linear response, and of the loads)."""
+    one = jnp.asarray(1.0, model.dtype)
+    f_ref = assembly.external_force(model, model.q0, one)[model.dofs.free.array]
     f_norm = jnp.linalg.norm(f_ref)
+    if model.supports is not None:
+        def residual_at(lam):
+            return assembly.residual(model, *assembly.support_state(model, model.x0, model.q0, lam), lam)
+
+        _, dr = jax.jvp(residual_at, (jnp.zeros_like(one),), (one,))
+        f_norm = jnp.maximum(f_norm, jnp.linalg.norm(dr))
     return jnp.where(f_norm > 0.0, f_norm, jnp.ones_like(f_norm))
 
 
@@ -227,6 +236,8 @@ class _Newton(eqx.Module):
 
     def __call__(self, model, solver_state, force_scale, x, q, lam):
         dtype = x.dtype
+        # the prescribed support motion at this load factor (the free dofs start where the last level left them)
+        x, q = assembly.support_state(model, x, q, lam)
         hist0 = jnp.full((self.max_iterations + 1,), jnp.nan, dtype)
         init = (x, q, jnp.asarray(jnp.inf, dtype), jnp.asarray(0), jnp.asarray(False), RESULTS.successful, hist0)
 
@@ -799,6 +810,9 @@ def arc_length(
     """
     if not isinstance(model, Model):
         raise ValueError(f"arc_length expects a Model from Scene.build(), got {type(model).__name__}")
+    validation.refuse_support_motion(
+        model, "arc_length", "arc-length continuation scales the loads only: use solve_static (displacement control)"
+    )
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     if not isinstance(tangent, AbstractTangent):

@@ -329,6 +329,8 @@ def invalid_values(model, dynamics: bool = False) -> Bool[Array, ""]:
     leaves = [model.x0, model.q0, model.force, model.moment, model.gravity]
     if model.followers is not None:
         leaves += [model.followers.force, model.followers.moment]
+    if model.supports is not None:
+        leaves += [model.supports.displacement, model.supports.rotation]
     bad = jnp.zeros((), bool)
     for leaf in leaves:
         bad = bad | ~jnp.all(jnp.isfinite(leaf))
@@ -357,3 +359,15 @@ def invalid_values(model, dynamics: bool = False) -> Bool[Array, ""]:
         bad = bad | ~jnp.all(jnp.isfinite(model.ties.stiffness) & (model.ties.stiffness > 0))
         bad = bad | ~jnp.all(jnp.isfinite(model.ties.offset))
     return bad
+
+
+def refuse_support_motion(model, where: str, instead: str) -> None:
+    """``ValueError`` when ``model`` has a prescribed support motion (``Scene.fix(..., displacement=, rotation=)``),
+    which only :func:`corojax.solve_static` applies: ``where`` names the refusing function, ``instead`` the way out."""
+    if model.supports is not None:
+        nodes = ", ".join(str(int(n)) for n in model.supports.nodes.array[:5])
+        raise ValueError(
+            f"{where}: the model has prescribed support displacements or rotations (Scene.fix(..., displacement=, "
+            f"rotation=) on node {nodes}{', ...' if model.supports.nodes.array.size > 5 else ''}), which only "
+            f"solve_static applies; {instead}"
+        )

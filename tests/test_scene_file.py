@@ -221,3 +221,42 @@ section = "s"
         scene_file.read(head + "[[line_loads]]\nline = 'beam'\nforce_per_length = [0.0, 0.0, -1.0]\n")
     with pytest.raises(ValueError, match=r"\[\[line_loads\]\] #1: add_line_load: nodes 0 and 2 are not joined"):
         scene_file.read(head + "[[line_loads]]\nnodes = [0, 2]\nforce_per_length = [0.0, 0.0, -1.0]\n")
+
+
+def test_support_motion_in_scene_files():
+    """``[[supports]]`` with ``displacement`` and ``rotation`` builds what ``Scene.fix(..., displacement=,
+    rotation=)`` builds, and writes back (``to_toml`` then ``read``) to the same model; a bad entry is refused with
+    its name."""
+    text = """
+[sections.s]
+shape = "rectangle"
+E = 1.0e7
+nu = 0.3
+width = 0.1
+height = 0.2
+[[lines]]
+name = "girder"
+start = [0.0, 0.0, 0.0]
+end = [3.0, 0.0, 1.0]
+n = 3
+section = "s"
+[[supports]]
+node = "girder[0]"
+[[supports]]
+node = "girder[-1]"
+dofs = "z rx ry rz"
+displacement = [0.0, 0.0, -0.01]
+rotation = [0.0, 0.1, 0.0]
+"""
+    sec = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=0.1, height=0.2)
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [3.0, 0.0, 1.0], n=3, section=sec)
+    sc.fix(ids[0])
+    sc.fix(ids[-1], "z rx ry rz", displacement=(0.0, 0.0, -0.01), rotation=(0.0, 0.1, 0.0))
+    read = scene_file.read(text)[0]
+    model = read.build()
+    _same_models(model, sc.build())
+    assert model.supports is not None and model.supports.nodes.array.tolist() == [3]
+    _same_models(scene_file.read(scene_file.dumps(read))[0].build(), model)
+    with pytest.raises(ValueError, match=r"\[\[supports\]\] #2: support rotation of node 3 must have shape"):
+        scene_file.read(text.replace("rotation = [0.0, 0.1, 0.0]", "rotation = [0.1]"))
