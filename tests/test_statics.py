@@ -251,6 +251,32 @@ def test_toggle_frame_arc_length_passes_limit_point(toggle_path):
     assert z[-1] < 0.0 < float(model.x0[apex, 2])
 
 
+def test_toggle_frame_displacement_control_follows_the_arc_length_path(toggle_path):
+    """Displacement control through the limit point: the toggle's apex pushed down by a prescribed displacement
+    (``Scene.fix(apex, "z", displacement=...)``, no load) to each apex deflection of the arc-length path; the force
+    holding it there (its reaction) is the path's load ``100 lam``, before and after the limit point (one vmapped
+    solve over the deflections)."""
+    model, path = toggle_path
+    apex = 5
+    deflection = float(model.x0[apex, 2]) - path.x[:, apex, 2]
+
+    def pushed(w):
+        sc = scenes.toggle_frame(10, load=0.0)
+        sc.fix(apex, "z", displacement=jnp.stack([0.0 * w, 0.0 * w, -w]))
+        m = sc.build()
+        res = cj.solve_static(m, steps=8, throw=False)
+        return -cj.reactions(m, res.x, res.q)[apex, 2], res.success
+
+    force, ok = jax.jit(jax.vmap(pushed))(deflection)
+    assert bool(jnp.all(ok))
+    load = 100.0 * np.asarray(path.load_factor)
+    print(f"\ntoggle frame, displacement control: largest |force - load| {np.abs(np.asarray(force) - load).max():.2e} "
+          f"(loads up to {load.max():.1f})")
+    np.testing.assert_allclose(np.asarray(force), load, rtol=1e-6, atol=1e-6 * load.max())
+    k_max = int(np.nonzero(np.diff(load) < 0)[0][0])
+    assert np.asarray(force)[k_max + 1] < np.asarray(force)[k_max]  # the force to hold it falls past the limit
+
+
 @pytest.mark.slow  # CI time (2026-12-22): a clean CI run took 34 min; the solve_static correction stays
 def test_toggle_frame_arc_length_with_the_second_order_correction(toggle_path):
     """arc_length(second_order=True): the same equilibrium path in fewer corrector iterations (measured 33 against 40
