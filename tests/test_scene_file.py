@@ -189,10 +189,8 @@ def test_missing_file_and_traced_values():
         jax.jit(write_traced)(1e7)
 
 
-def test_line_loads_build_what_add_line_load_builds():
-    """``[[line_loads]]`` on a named line or on listed nodes gives the nodal forces of ``Scene.add_line_load``;
-    an unknown line and a pair of nodes without a beam are refused, naming the entry."""
-    head = """
+# a three-beam girder of section "s" (the head of the load and support tests' files)
+_GIRDER = """
 [sections.s]
 shape = "rectangle"
 E = 1.0e7
@@ -206,6 +204,12 @@ end = [3.0, 0.0, 1.0]
 n = 3
 section = "s"
 """
+
+
+def test_line_loads_build_what_add_line_load_builds():
+    """``[[line_loads]]`` on a named line or on listed nodes gives the nodal forces of ``Scene.add_line_load``;
+    an unknown line and a pair of nodes without a beam are refused, naming the entry."""
+    head = _GIRDER
     by_name = head + "[[line_loads]]\nline = 'girder'\nforce_per_length = [0.0, 2.0, -10.0]\n"
     by_nodes = head + "[[line_loads]]\nnodes = ['girder[0]', 'girder[1]']\nforce_per_length = [0.0, 0.0, -4.0]\n"
     sec = cj.BeamSection.rectangle(E=1.0e7, nu=0.3, width=0.1, height=0.2)
@@ -227,20 +231,7 @@ def test_support_motion_in_scene_files():
     """``[[supports]]`` with ``displacement`` and ``rotation`` builds what ``Scene.fix(..., displacement=,
     rotation=)`` builds, and writes back (``to_toml`` then ``read``) to the same model; a bad entry is refused with
     its name."""
-    text = """
-[sections.s]
-shape = "rectangle"
-E = 1.0e7
-nu = 0.3
-width = 0.1
-height = 0.2
-[[lines]]
-name = "girder"
-start = [0.0, 0.0, 0.0]
-end = [3.0, 0.0, 1.0]
-n = 3
-section = "s"
-[[supports]]
+    text = _GIRDER + """[[supports]]
 node = "girder[0]"
 [[supports]]
 node = "girder[-1]"
