@@ -10,8 +10,8 @@ with the base state ``(xb, qb)`` equal to ``(x*, q*)`` at the solved ``theta``, 
 the model: fixed translations are ``x* + (s(theta) - s*)`` with ``s = x0 + lam d`` (``d`` a prescribed support
 displacement, zero by default); nodes with a fixed rotation dof carry ``S(theta) S*^-1 q*`` with ``S = q0`` or, for a
 prescribed support rotation ``a``, ``exp(lam a) q0`` (a support that turns turns the node with it; a hinge keeps
-its free angle). The implicit
-function theorem gives the derivative of the increment ``u = (dx, dphi)`` at ``u = 0``,
+its free angle). The implicit function theorem gives the derivative of the increment ``u = (dx, dphi)`` at
+``u = 0``,
 
     du/dtheta = -K^-1 dr/dtheta,     K = dr/du   (the EXACT tangent: ExactTangent + load stiffness),
 

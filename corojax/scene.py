@@ -726,6 +726,7 @@ class Scene:
             disp.append(zero if d is None else d)
             rots.append(zero if r is None else r)
             turned.append(r is not None)
+
         def stack(vs):
             return _stack_blocks([v[None] if isinstance(v, np.ndarray) else jnp.reshape(v, (1, 3)) for v in vs], dtype)
 
