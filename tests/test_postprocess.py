@@ -116,28 +116,25 @@ def test_end_forces_map_to_the_internal_force_vanish_under_rigid_motion_and_bala
 
 def test_root_moment_derivative_matches_central_differences_and_vmaps():
     """``jax.grad`` of the clamp's bending moment (large deflection, so it depends on the stiffness) with respect
-    to the section height, through solve_static and section_forces, equals central differences; ``jit(vmap)`` over
-    two tip forces gives the reactions of each."""
+    to the section height, through solve_static and section_forces, equals central differences; one ``jit(vmap)``
+    over heights and tip-force scales gives those differences and the reactions of each item."""
 
-    def root_moment(h):
-        model = _cantilever(height=h)
+    def clamp(h, scale):
+        model = _cantilever(height=h, force=scale * TIP_FORCE)
         res = cj.solve_static(model, steps=10)
-        return jnp.linalg.norm(cj.section_forces(model, res.x, res.q).local[0, 0, 3:])
+        moment = jnp.linalg.norm(cj.section_forces(model, res.x, res.q).local[0, 0, 3:])
+        return moment, cj.reactions(model, res.x, res.q)[0, :3]
 
     h, dh = 0.1, 1e-5
-    g = float(jax.jit(jax.grad(root_moment))(h))
-    fd = (float(root_moment(h + dh)) - float(root_moment(h - dh))) / (2.0 * dh)
+    g = float(jax.jit(jax.grad(lambda h: clamp(h, 1.0)[0]))(h))
+    scales = jnp.asarray([1.0, 1.0, 0.5])
+    moments, R = jax.jit(jax.vmap(clamp))(jnp.asarray([h + dh, h - dh, h]), scales)
+    fd = (float(moments[0]) - float(moments[1])) / (2.0 * dh)
     print(f"\nd|M_root|/dh = {g:.6f} (central differences {fd:.6f})")
     assert abs(g) > 1.0
     np.testing.assert_allclose(g, fd, rtol=1e-5)
-
-    def clamp_reaction(scale):
-        model = _cantilever(force=scale * TIP_FORCE)
-        res = cj.solve_static(model, steps=10)
-        return cj.reactions(model, res.x, res.q)[0, :3]
-
-    R = np.asarray(jax.jit(jax.vmap(clamp_reaction))(jnp.asarray([0.5, 1.0])))
-    np.testing.assert_allclose(R, -np.outer([0.5, 1.0], TIP_FORCE), atol=1e-7)
+    # statically determinate: the clamp holds the tip force whatever the height
+    np.testing.assert_allclose(np.asarray(R), -np.outer(scales, TIP_FORCE), atol=1e-7)
 
 
 def test_reactions_of_a_solid_block_balance_its_load_and_weight():
