@@ -196,7 +196,7 @@ def test_line_load_on_a_simply_supported_beam():
         m, _ = build(load)
         return -cj.solve_static(m, steps=1).x[ids[n // 2], 2]
 
-    np.testing.assert_allclose(float(jax.grad(midspan)(w)), deflection / w, rtol=1e-9)
+    np.testing.assert_allclose(float(jax.jit(jax.grad(midspan))(w)), deflection / w, rtol=1e-9)
 
     sc = cj.Scene()
     a = sc.add_beam_line([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], n=2, section=SEC)
