@@ -389,7 +389,7 @@ def support_state(model: Model, x: Positions, q: Quaternions, load_factor) -> tu
     if sm is None:
         return x, q
     nodes = sm.nodes.array
-    fixed = (np.asarray(model.dofs.global_to_free.array).reshape(model.n_nodes, 6) < 0)[nodes, :3]
+    fixed = model.dofs.eliminated[nodes, :3]
     lam = jnp.asarray(load_factor, x.dtype)
     x = x.at[nodes].set(jnp.where(fixed, model.x0[nodes] + lam * sm.displacement, x[nodes]))
     turned = np.flatnonzero(sm.turned.array)

@@ -51,7 +51,7 @@ def _base_state(model: Model, x_star, q_star, model_star: Model, lam):
     ``(x*, q*)`` when ``model`` is the solved ``model_star``): fixed translations shift with ``x0`` and the prescribed
     support displacements, nodes with a fixed rotation dof are turned by ``s s*^-1`` with ``s`` the support frame
     (``q0``, or ``exp(lam rotation) q0`` for a prescribed rotation; module docstring)."""
-    fixed = model.dofs.global_to_free.array.reshape(model.n_nodes, 6) < 0
+    fixed = model.dofs.eliminated
     xs, qs = assembly.support_state(model, model.x0, model.q0, lam)
     xs_star, qs_star = assembly.support_state(model_star, model_star.x0, model_star.q0, lam)
     x = x_star + jnp.asarray(fixed[:, :3], model.dtype) * (xs - xs_star)

@@ -193,6 +193,12 @@ class DofMap(eqx.Module):
         return 6 * self.n_nodes
 
     @property
+    def eliminated(self) -> np.ndarray:
+        """``(n_nodes, 6)`` bool, NumPy: the eliminated dof slots (fixed dofs, and the rotation slots of point
+        nodes)."""
+        return np.asarray(self.global_to_free.array).reshape(self.n_nodes, 6) < 0
+
+    @property
     def n_free(self) -> int:
         return int(self.free.array.shape[0])
 

@@ -33,7 +33,7 @@ def _check_state(fn: str, model: Model, x, q) -> None:
 
 def fixed_dofs(model: Model) -> np.ndarray:
     """``(n_nodes, 6)`` bool, NumPy: the dofs held by supports (a point node's rotation slots are not dofs: False)."""
-    fixed = np.asarray(model.dofs.global_to_free.array).reshape(model.n_nodes, 6) < 0
+    fixed = model.dofs.eliminated
     if model.dofs.point is not None:
         fixed[np.asarray(model.dofs.point.array), 3:] = False
     return fixed
