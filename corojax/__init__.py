@@ -51,7 +51,16 @@ from .postprocess import SectionForces, reactions, section_forces  # noqa: E402
 from .progress import AbstractProgressMeter, NoProgressMeter, TextProgressMeter, TqdmProgressMeter  # noqa: E402
 from .scene import Scene  # noqa: E402
 from .sections import BeamSection, Material, SolidMaterial  # noqa: E402
-from .statics import RESULTS, ArcLengthPath, SolverError, StaticPath, StaticResult, arc_length, solve_static  # noqa: E402
+from .statics import (  # noqa: E402
+    RESULTS,
+    ArcLengthPath,
+    SolverError,
+    StaticPath,
+    StaticResult,
+    arc_length,
+    solve_static,
+    with_preload,
+)
 from .tangents import AbstractTangent, AutodiffTangent, CRFTangent, ExactTangent, SymmetricCRFTangent  # noqa: E402
 
 __version__ = "0.1.0"
@@ -112,6 +121,7 @@ __all__ = [
     "StaticResult",
     "SymmetricCRFTangent",
     "arc_length",
+    "with_preload",
     "assembly",
     "batch",
     "enable_compilation_cache",

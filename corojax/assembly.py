@@ -256,17 +256,27 @@ def solid_weight(model: Model) -> Float[Array, "nodes 3"]:
 def external_force(model: Model, q: Quaternions, load_factor, gravity_factor=None) -> Float[Array, " dofs"]:
     """Applied loads on all dofs: dead world forces, dead world moments rotated into node frames and the follower
     loads (``model.followers``: ``R(q) f_n`` world forces, node-axis moments), scaled by ``load_factor``, plus the
-    weight scaled by ``gravity_factor`` (default: the load factor, as in statics)."""
+    weight scaled by ``gravity_factor`` (default: the load factor, as in statics), plus the preload
+    (``model.preload``, held constant: not scaled)."""
     gravity_factor = load_factor if gravity_factor is None else gravity_factor
-    m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
     force = load_factor * model.force + gravity_factor * weight(model)
-    loads = jnp.concatenate([force, load_factor * m_node], axis=1)
-    if model.followers is not None:
-        fl = model.followers
-        nodes = fl.nodes.array
-        f_world = jax.vmap(rot.quat_rotate)(q[nodes], fl.force)
-        loads = loads.at[nodes].add(load_factor * jnp.concatenate([f_world, fl.moment], axis=1))
+    loads = _nodal_loads(q, force, load_factor * model.moment, model.followers, load_factor)
+    if model.preload is not None:
+        pre = model.preload
+        loads = loads + _nodal_loads(q, pre.force, pre.moment, pre.followers, 1.0)
     return loads.reshape(-1)
+
+
+def _nodal_loads(q: Quaternions, force, moment, followers, follower_factor) -> Float[Array, "nodes 6"]:
+    """``(n_nodes, 6)`` loads from world forces, world moments (rotated into node axes at ``q``) and follower loads
+    scaled by ``follower_factor``."""
+    m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, moment)
+    loads = jnp.concatenate([force, m_node], axis=1)
+    if followers is not None:
+        nodes = followers.nodes.array
+        f_world = jax.vmap(rot.quat_rotate)(q[nodes], followers.force)
+        loads = loads.at[nodes].add(follower_factor * jnp.concatenate([f_world, followers.moment], axis=1))
+    return loads
 
 
 def residual(model: Model, x: Positions, q: Quaternions, load_factor) -> Float[Array, " free"]:
@@ -311,7 +321,7 @@ def residual_and_tangent(
 
 def _tangent_values(model: Model, x, q, load_factor, Ke, tangent: AbstractTangent) -> Float[Array, " nnz"]:
     """Beam element matrices ``Ke`` ``(e, 12, 12)`` (or None), the solid groups' tangents and the load stiffness
-    of the dead moments, on the free-dof pattern."""
+    of the dead moments and the follower loads (the preload's included), on the free-dof pattern."""
     d = model.dofs
     nnz = d.pattern_rows.array.shape[0]
     values = beam_block_values(model, Ke) if Ke is not None else jnp.zeros((nnz,), x.dtype)
@@ -322,17 +332,28 @@ def _tangent_values(model: Model, x, q, load_factor, Ke, tangent: AbstractTangen
     if model.ties is not None:  # the exact closed-form tangent whatever the strategy (a 9 x 9 per link)
         Kt = jax.vmap(tie_element.tangent)(*_tie_state(model, x, q))
         values = values + slot_sum(Kt.reshape(-1), _slot_map(Kt.size, d.tie_entries.array, d.tie_slots.array, nnz), nnz)
-    m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, model.moment)
-    K_load = -load_factor * jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)
+    values = values + _load_stiffness(model, q, load_factor * model.moment, model.followers, load_factor)
+    if model.preload is not None:
+        pre = model.preload
+        values = values + _load_stiffness(model, q, pre.moment, pre.followers, 1.0)
+    return values
+
+
+def _load_stiffness(model: Model, q, moment, followers, follower_factor) -> Float[Array, " nnz"]:
+    """Load stiffness on the free-dof pattern: of the dead world moments ``moment`` ``(n_nodes, 3)`` and of the
+    follower loads scaled by ``follower_factor``."""
+    d = model.dofs
+    nnz = d.pattern_rows.array.shape[0]
+    m_node = jax.vmap(lambda qi, mi: rot.quat_rotate(rot.quat_conj(qi), mi))(q, moment)
+    K_load = -jax.vmap(rot.skew)(m_node)  # (n_nodes, 3, 3)
     load_map = _slot_map(K_load.size, d.node_rot_entries.array, d.node_rot_slots.array, nnz)
-    values = values + slot_sum(K_load.reshape(-1), load_map, nnz)
-    if model.followers is not None:
+    values = slot_sum(K_load.reshape(-1), load_map, nnz)
+    if followers is not None:
         # -d(lam R f_n)/d(dphi) = lam R [f_n]x (R exp(dphi) f_n = R f_n - R [f_n]x dphi): translational rows, rotational
         # columns of each loaded node; its follower moment is constant in node axes (no stiffness)
-        fl = model.followers
-        R = jax.vmap(rot.quat_to_matrix)(q[fl.nodes.array])
-        K_follow = load_factor * jnp.einsum("kij,kjl->kil", R, jax.vmap(rot.skew)(fl.force))  # (k, 3, 3)
-        values = values + slot_sum(K_follow.reshape(-1), _follower_slot_map(d, fl.nodes.array, nnz), nnz)
+        R = jax.vmap(rot.quat_to_matrix)(q[followers.nodes.array])
+        K_follow = follower_factor * jnp.einsum("kij,kjl->kil", R, jax.vmap(rot.skew)(followers.force))  # (k, 3, 3)
+        values = values + slot_sum(K_follow.reshape(-1), _follower_slot_map(d, followers.nodes.array, nnz), nnz)
     return values
 
 

@@ -106,6 +106,7 @@ def linear_buckling(model: Model, k: int = 4, *, tangent: AbstractTangent | None
     if not isinstance(model, Model):
         raise ValueError(f"linear_buckling expects a Model from Scene.build(), got {type(model).__name__}")
     validation.refuse_support_motion(model, "linear_buckling", "its linear path is that of the dead loads only")
+    validation.refuse_preload(model, "linear_buckling")
     n_free = model.dofs.n_free
     if not isinstance(k, int) or isinstance(k, bool) or not 1 <= k <= n_free:
         raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")

@@ -1436,6 +1436,7 @@ def simulate(
         raise ValueError(f"simulate expects a Model from Scene.build(), got {type(model).__name__}")
     validation.refuse_support_motion(model, "simulate", "move supports in time with simulate(..., motion="
                                      "cj.PrescribedMotion(...)), or build the scene without them")
+    validation.refuse_preload(model, "simulate")
     t_end, dt = float(t_end), float(dt)
     if not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end must be positive and finite, got {t_end}")
@@ -1567,6 +1568,7 @@ def modes(model: Model, k: int = 6, *, mass: AbstractMass | None = None, tangent
     thousand dofs). Differentiable with respect to the model's float leaves (distinct eigenvalues)."""
     if not isinstance(model, Model):
         raise ValueError(f"modes expects a Model from Scene.build(), got {type(model).__name__}")
+    validation.refuse_preload(model, "modes")  # modes are those of the unloaded reference state
     n_free = model.dofs.n_free
     if not isinstance(k, int) or not 1 <= k <= n_free:
         raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")

@@ -148,6 +148,27 @@ class SupportMotion(eqx.Module):
     turned: StaticArray = eqx.field(static=True)
 
 
+class Preload(eqx.Module):
+    """Loads held constant under a static solve and the equilibrium state they start it from
+    (:func:`corojax.with_preload`: a staged analysis, e.g. the dead load first and a live load or a support
+    settlement on top). :func:`corojax.solve_static` of a preloaded model solves ``f_int = f_pre + lam f_ext``,
+    ``lam`` from 0 to 1, starting from ``(x, q)``, and its reactions and residuals count the preload.
+
+    **Fields:**
+    - ``force``: ``(n_nodes, 3)`` dead forces in world axes, the weight of the preloading stage included [force].
+    - ``moment``: ``(n_nodes, 3)`` dead moments in world axes (node axes at a state ``q``: ``R(q)^T moment``).
+    - ``followers``: :class:`FollowerLoads` or ``None``: follower loads at their full preload value.
+    - ``x``: ``(n_nodes, 3)``, ``q``: ``(n_nodes, 4)``: the state the solve starts from (the preloading stage's
+      equilibrium); a starting point only, never differentiated (the solution is defined by the equilibrium).
+    """
+
+    force: Float[Array, "nodes 3"]
+    moment: Float[Array, "nodes 3"]
+    followers: FollowerLoads | None
+    x: Float[Array, "nodes 3"]
+    q: Float[Array, "nodes 4"]
+
+
 class DofMap(eqx.Module):
     """Static numbering of the degrees of freedom.
 
@@ -227,6 +248,9 @@ class Model(eqx.Module):
     - ``dofs``: :class:`DofMap` (static numbering, eliminated supports, sparsity pattern).
     - ``supports``: :class:`SupportMotion` or ``None``: prescribed displacements and rotations of supported dofs,
       applied by :func:`corojax.solve_static` (``None``: supports stay at rest and nothing of them is compiled).
+    - ``preload``: :class:`Preload` or ``None``: loads held constant and the state a static solve starts from
+      (:func:`corojax.with_preload`; ``None``: loads start from zero at the reference state, nothing of it is
+      compiled).
     - ``length_scale``: characteristic length (diagonal of the bounding box), used by tolerances.
     - ``kinematics``: static, ``"corotational"`` (default) or ``"linear"`` (``Scene.build(kinematics=...)``): the
       internal forces, their tangents, the stiffness damping and the strain energy of the beams and solids. Linear:
@@ -251,6 +275,7 @@ class Model(eqx.Module):
     kinematics: str = eqx.field(static=True, default="corotational")
     followers: FollowerLoads | None = None
     supports: SupportMotion | None = None
+    preload: Preload | None = None
 
     @property
     def n_nodes(self) -> int:

@@ -409,7 +409,9 @@ def _solve_static(
 
     targets = jnp.arange(1, steps + 1, dtype=dtype) / steps
     invalid = validation.invalid_values(model)  # traced values Scene.build() could not check: no level is tried
-    init = (model.x0, model.q0, jnp.asarray(0.0, dtype), jnp.asarray(nominal, dtype), ~invalid)
+    # a preloaded model starts from its preload's equilibrium (with_preload), any other at rest
+    x_start, q_start = (model.x0, model.q0) if model.preload is None else (model.preload.x, model.preload.q)
+    init = (x_start, q_start, jnp.asarray(0.0, dtype), jnp.asarray(nominal, dtype), ~invalid)
     (x, q, lam, _, ok), out = jax.lax.scan(level, init, targets)
     reached, iters, ncut, nsub, hist, statuses, lams, xs, qs = out
     # the status of the first level that failed (successful if none did)
@@ -569,6 +571,96 @@ def _raise_if_failed(result):
         lam = result.load_factor if isinstance(result, StaticResult) else result.load_factor[result.n_steps - 1]
         raise SolverError(f"{RESULTS[status]} (reached load factor {float(lam):.6g})", result)
     return result
+
+
+def with_preload(model: Model, base: Model, result: StaticResult) -> Model:
+    """``model`` preloaded by a solved stage: the loads of ``base`` at ``result.load_factor`` held constant, and
+    ``result``'s equilibrium as the state a static solve starts from (a staged analysis).
+
+    :func:`solve_static` of the returned model solves ``f_int = f_pre + lam f_ext`` for ``lam`` from 0 to 1, where
+    ``f_ext`` are ``model``'s loads (forces, moments, follower loads, weight, prescribed support motion: all
+    scaled by ``lam``) and ``f_pre`` is ``base``'s loads at ``result.load_factor`` (its forces, moments, follower
+    loads and weight, plus ``base``'s own preload: stages chain). Typical uses: the self-weight first, then a live
+    load, a settlement (``Scene.fix(..., displacement=...)`` in ``model``) or a load that the dead load must not
+    follow. The reactions (:func:`corojax.reactions`) and residuals of the preloaded model count the preload. The
+    final state's derivatives reach ``base``'s loads (they enter the residual); the starting state is not
+    differentiated.
+
+    **Arguments:**
+    - ``model``: the next stage, built from the same scene topology as ``base`` (same nodes and supported dofs);
+      its loads are the ones ``solve_static`` scales.
+    - ``base``: the model that ``result`` solved; it may not have a prescribed support motion (put the motion in
+      the stage whose solve applies it).
+    - ``result``: ``solve_static(base, ...)``, converged; the preload is taken at its ``load_factor`` (1 for a
+      solve that reached the end).
+
+    **Returns:** a :class:`~corojax.Model` equal to ``model`` with ``preload`` set (:class:`~corojax.model.Preload`).
+    ``arc_length``, ``simulate``, ``linear_buckling`` and ``modes`` refuse preloaded models. Under ``jax.vmap``, map this
+    function over batched models and results.
+    """
+    from .model import FollowerLoads, Preload  # noqa: PLC0415
+
+    for name, value in (("model", model), ("base", base)):
+        if not isinstance(value, Model):
+            raise ValueError(f"with_preload: {name} must be a Model from Scene.build(), got {type(value).__name__}")
+    if not isinstance(result, StaticResult):
+        raise ValueError(f"with_preload: result must be the StaticResult of solve_static(base), got "
+                         f"{type(result).__name__}")
+    n = model.n_nodes
+    if base.n_nodes != n or base.dofs.n_free != model.dofs.n_free or not np.array_equal(
+        base.dofs.free.array, model.dofs.free.array
+    ):
+        raise ValueError(
+            f"with_preload: model and base differ in topology (nodes {n} and {base.n_nodes}, free dofs "
+            f"{model.dofs.n_free} and {base.dofs.n_free}); build both from the same scene, with the same supports"
+        )
+    if jnp.shape(result.x) != (n, 3) or jnp.shape(result.q) != (n, 4):
+        raise ValueError(
+            f"with_preload: result holds states of shape {jnp.shape(result.x)}, {jnp.shape(result.q)}, not ({n}, 3), "
+            f"({n}, 4) (a batched result: use jax.vmap(with_preload) over the batch)"
+        )
+    if base.supports is not None:
+        raise ValueError(
+            "with_preload: base has prescribed support displacements or rotations; a preload holds loads only: "
+            "prescribe the support motion in the stage whose solve applies it (model)"
+        )
+    if model.dtype != base.dtype or result.x.dtype != model.dtype:
+        raise ValueError(f"with_preload: model, base and result differ in dtype ({model.dtype}, {base.dtype}, "
+                         f"{result.x.dtype})")
+    status = result.status
+    if not status.is_traced() and not bool(status == RESULTS.successful):
+        raise ValueError(
+            f"with_preload: the solve of base did not converge ({RESULTS[status]} at load factor "
+            f"{float(result.load_factor):.6g}); preload with a converged result"
+        )
+    lam = jax.lax.stop_gradient(result.load_factor).astype(model.dtype)
+    force = lam * (base.force + assembly.weight(base))
+    moment = lam * base.moment
+    followers = None
+    if base.followers is not None:
+        followers = FollowerLoads(nodes=base.followers.nodes, force=lam * base.followers.force,
+                                  moment=lam * base.followers.moment)
+    if base.preload is not None:
+        force, moment = force + base.preload.force, moment + base.preload.moment
+        followers = _merged_followers(followers, base.preload.followers)
+    preload = Preload(force=force, moment=moment, followers=followers, x=result.x, q=result.q)
+    return eqx.tree_at(lambda m: m.preload, model, preload, is_leaf=lambda v: v is None)
+
+
+def _merged_followers(a, b):
+    """One :class:`~corojax.model.FollowerLoads` holding both (either may be None), each node once."""
+    from .model import FollowerLoads, StaticArray  # noqa: PLC0415
+
+    if a is None or b is None:
+        return b if a is None else a
+    nodes = np.concatenate([a.nodes.array, b.nodes.array])
+    unique, where = np.unique(nodes, return_inverse=True)
+
+    def summed(u, v):
+        return jnp.zeros((unique.size, 3), u.dtype).at[where].add(jnp.concatenate([u, v]))
+
+    return FollowerLoads(nodes=StaticArray(unique), force=summed(a.force, b.force),
+                         moment=summed(a.moment, b.moment))
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -813,6 +905,7 @@ def arc_length(
     validation.refuse_support_motion(
         model, "arc_length", "arc-length continuation scales the loads only: use solve_static (displacement control)"
     )
+    validation.refuse_preload(model, "arc_length")
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     if not isinstance(tangent, AbstractTangent):

@@ -331,6 +331,11 @@ def invalid_values(model, dynamics: bool = False) -> Bool[Array, ""]:
         leaves += [model.followers.force, model.followers.moment]
     if model.supports is not None:
         leaves += [model.supports.displacement, model.supports.rotation]
+    if model.preload is not None:
+        pre = model.preload
+        leaves += [pre.force, pre.moment, pre.x, pre.q]
+        if pre.followers is not None:
+            leaves += [pre.followers.force, pre.followers.moment]
     bad = jnp.zeros((), bool)
     for leaf in leaves:
         bad = bad | ~jnp.all(jnp.isfinite(leaf))
@@ -370,4 +375,14 @@ def refuse_support_motion(model, where: str, instead: str) -> None:
             f"{where}: the model has prescribed support displacements or rotations (Scene.fix(..., displacement=, "
             f"rotation=) on node {nodes}{', ...' if model.supports.nodes.array.size > 5 else ''}), which only "
             f"solve_static applies; {instead}"
+        )
+
+
+def refuse_preload(model, where: str) -> None:
+    """``ValueError`` when ``model`` carries a preload (:func:`corojax.with_preload`), which only
+    :func:`corojax.solve_static` applies; ``where`` names the refusing function."""
+    if model.preload is not None:
+        raise ValueError(
+            f"{where}: the model carries a preload (corojax.with_preload), which only solve_static applies; pass the "
+            "model without it (the model given to with_preload), with the preload's loads added to its own if needed"
         )

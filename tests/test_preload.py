@@ -1,0 +1,154 @@
+"""Staged static analysis: ``cj.with_preload(model, base, result)`` holds ``base``'s loads constant and starts the
+next solve from ``result``'s equilibrium. Checked against one-stage solves of the summed loads (conservative loads:
+the same equilibrium), against superposition under linear kinematics (a settlement after the self-weight),
+derivatives against central differences, vmap, and refusals."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jaxtyping import TypeCheckError
+
+import corojax as cj
+from corojax import assembly
+
+SEC = cj.BeamSection.rectangle(E=1e7, nu=0.3, width=0.1, height=0.1, density=2000.0)
+N = 6
+
+
+def _cantilever(dead=0.0, follower=0.0, live=0.0, gravity=False):
+    """Clamped 1 m cantilever along x: ``dead`` tip force along -z and dead moment about x, ``follower`` tip
+    follower force along y (its weight with ``gravity``), ``live`` tip force along y and dead moment about z."""
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], n=N, section=SEC, up=(0.0, 0.0, 1.0))
+    sc.fix(ids[0])
+    if gravity:
+        sc.add_gravity((0.0, 0.0, -9.81))
+    sc.add_load(ids[-1], force=(0.0, 0.0, -dead), moment=(0.2 * dead, 0.0, 0.0))
+    sc.add_follower_load(ids[-1], force=(0.0, follower, 0.0))
+    sc.add_load(ids[-1], force=(0.0, live, 0.0), moment=(0.0, 0.0, 0.1 * live))
+    return sc.build()
+
+
+def test_stages_reach_the_equilibrium_of_the_summed_loads():
+    """Self-weight, a dead force and moment and a follower force first, then a live force and moment on top, then a
+    third stage: each stage ends where one solve of all loads so far ends (1e-12: the loads are conservative and
+    the deflections moderate, one equilibrium), with the reactions of the summed loads; a stage without loads
+    stays where it started; the tangent of the preloaded model (the preload's dead moment and follower force
+    give it load stiffness) is the exact derivative of its residual."""
+    dead, follower, live = 400.0, 150.0, 300.0
+    base = _cantilever(dead, follower, gravity=True)
+    r1 = cj.solve_static(base, steps=4)
+    stage2 = cj.with_preload(_cantilever(live=live), base, r1)
+    r2 = cj.solve_static(stage2, steps=4)
+    once = _cantilever(dead, follower, live, gravity=True)
+    r_once = cj.solve_static(once, steps=4)
+    assert float(jnp.abs(r2.x[-1] - r1.x[-1]).max()) > 0.1  # the live load moves the tip by a lot
+    np.testing.assert_allclose(r2.x, r_once.x, atol=1e-12)
+    np.testing.assert_allclose(r2.q, r_once.q, atol=1e-12)
+    # the exact tangent of the preloaded model at its equilibrium against jacfwd of its residual
+    lam = jnp.asarray(1.0)
+    K_values = assembly.tangent_values(stage2, r2.x, r2.q, lam, cj.ExactTangent())
+    pattern = stage2.dofs.pattern()
+    K = jnp.zeros((pattern.n, pattern.n)).at[pattern.rows, pattern.cols].add(K_values)
+    J = jax.jacfwd(lambda du: assembly.residual(stage2, *assembly.apply_increment(stage2, r2.x, r2.q, du), lam))(
+        jnp.zeros(pattern.n))
+    assert float(jnp.abs(J - K).max()) < 1e-9 * float(jnp.abs(J).max())
+    # (without the preload's load stiffness the two differ)
+    K_live = assembly.tangent_values(eqx.tree_at(lambda m: m.preload, stage2, None), r2.x, r2.q, lam, cj.ExactTangent())
+    assert float(jnp.abs(K_live - K_values).max()) > 10.0
+    R2, R_once = cj.reactions(stage2, r2.x, r2.q), cj.reactions(once, r_once.x, r_once.q)
+    np.testing.assert_allclose(R2, R_once, atol=1e-9 * float(jnp.abs(R_once).max()))
+    # stages chain: a third stage preloaded by the second (its own preload included) takes the live load off again
+    r3 = cj.solve_static(cj.with_preload(_cantilever(live=-live), stage2, r2), steps=4)
+    np.testing.assert_allclose(r3.x, r1.x, atol=1e-12)
+    # a stage with no load of its own stays at its start (one iteration, the residual already converged)
+    r_rest = cj.solve_static(cj.with_preload(_cantilever(), base, r1), steps=4)
+    np.testing.assert_allclose(r_rest.x, r1.x, atol=1e-13)
+    assert int(r_rest.iterations.max()) <= 1
+
+
+def _two_spans(settlement=0.0, gravity=False):
+    """Two 1 m spans along x on a pin and two rollers (z), the middle roller settled by ``settlement``."""
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [2.0, 0.0, 0.0], n=2 * N, section=SEC, up=(0.0, 0.0, 1.0))
+    sc.fix(ids[0], "x y z rx")
+    sc.fix(ids[N], "y z", displacement=(0.0, 0.0, -settlement) if settlement else None)
+    sc.fix(ids[-1], "y z")
+    if gravity:
+        sc.add_gravity((0.0, 0.0, -9.81))
+    return sc.build(kinematics="linear"), ids
+
+
+def test_settlement_after_self_weight_superposes_under_linear_kinematics():
+    """A two-span beam under its weight, then its middle support settles by d: under linear kinematics the staged
+    displacements and reactions are the sums of those of the weight alone and of the settlement alone (to
+    round-off); the settlement alone pulls the middle support by 6 E I d / L^3 (a point load at midspan of 2 L)."""
+    d = 1e-3
+    weight, ids = _two_spans(gravity=True)
+    r_weight = cj.solve_static(weight, steps=1)
+    settled, _ = _two_spans(settlement=d)
+    r_settled = cj.solve_static(settled, steps=1)
+    staged = cj.with_preload(settled, weight, r_weight)
+    r = cj.solve_static(staged, steps=1)
+    x0 = weight.x0
+    np.testing.assert_allclose(r.x - x0, (r_weight.x - x0) + (r_settled.x - x0), atol=1e-12)
+    assert float(jnp.abs(r.x[ids[N], 2] - r_weight.x[ids[N], 2] + d)) < 1e-14
+    R = np.asarray(cj.reactions(staged, r.x, r.q))
+    R_sum = np.asarray(cj.reactions(weight, r_weight.x, r_weight.q) + cj.reactions(settled, r_settled.x, r_settled.q))
+    np.testing.assert_allclose(R, R_sum, atol=1e-9 * np.abs(R_sum).max())
+    EI = float(SEC.E * SEC.Iy)
+    R_weight = np.asarray(cj.reactions(weight, r_weight.x, r_weight.q))
+    np.testing.assert_allclose(R[ids[N], 2] - R_weight[ids[N], 2], -6 * EI * d, rtol=1e-8)
+
+
+def _staged_tip(dead, live=300.0):
+    base = _cantilever(dead)
+    r1 = cj.solve_static(base, steps=4, throw=False)
+    r2 = cj.solve_static(cj.with_preload(_cantilever(live=live), base, r1), steps=4, throw=False)
+    return r2.x[-1]
+
+
+def test_derivative_through_the_stages_matches_central_differences():
+    """``jit(grad)`` of the staged tip deflection with respect to the preload's magnitude (through ``base``'s
+    loads, the first solve and ``with_preload``) against central differences from one vmapped solve; under
+    ``jit(vmap)`` the staged solves equal the one-by-one ones."""
+    dead, h = 400.0, 1e-3
+    g = float(jax.jit(jax.grad(lambda P: _staged_tip(P)[2]))(dead))
+    tips = np.asarray(jax.jit(jax.vmap(_staged_tip))(jnp.array([dead - h, dead + h, dead])))
+    fd = (tips[1] - tips[0]) / (2 * h)
+    assert abs(fd[2]) > 1e-4
+    np.testing.assert_allclose(g, fd[2], rtol=1e-6)
+    np.testing.assert_allclose(tips[2], _staged_tip(dead), atol=1e-13)
+
+
+def test_refusals():
+    base = _cantilever(400.0)
+    r1 = cj.solve_static(base, steps=4)
+    live = _cantilever(live=100.0)
+    with pytest.raises(ValueError, match="topology"):
+        cj.with_preload(_two_spans()[0], base, r1)
+    sc = cj.Scene()
+    ids = sc.add_beam_line([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], n=N, section=SEC, up=(0.0, 0.0, 1.0))
+    sc.fix(ids[0], displacement=(0.0, 0.0, 1e-3))
+    with pytest.raises(ValueError, match="support displacements or rotations"):
+        cj.with_preload(live, sc.build(), r1)
+    failed = eqx.tree_at(lambda r: r.status, r1, cj.RESULTS.newton_failed)
+    with pytest.raises(ValueError, match="did not converge"):
+        cj.with_preload(live, base, failed)
+    with pytest.raises((ValueError, TypeCheckError), match="result"):
+        cj.with_preload(live, base, (r1.x, r1.q))
+    batched = jax.tree.map(lambda a: jnp.stack([a, a]), r1)
+    with pytest.raises(ValueError, match="batched"):
+        cj.with_preload(live, base, batched)
+    staged = cj.with_preload(live, base, r1)
+    for call in (lambda: cj.arc_length(staged, ds=0.1, max_steps=2), lambda: cj.linear_buckling(staged, k=1),
+                 lambda: cj.simulate(staged, t_end=0.01, dt=0.01), lambda: cj.modes(staged, k=1)):
+        with pytest.raises(ValueError, match="preload"):
+            call()
+    # non-finite preload values (traced ones Scene.build could not check) make the solve report invalid_model
+    assert not bool(cj.validation.invalid_values(staged))
+    for field in (lambda m: m.preload.force, lambda m: m.preload.x):
+        bad = eqx.tree_at(field, staged, field(staged).at[-1, 2].set(jnp.nan))
+        assert bool(cj.validation.invalid_values(bad))
