@@ -45,6 +45,7 @@ __all__ = [
     "tie_energy",
     "internal_force",
     "external_force",
+    "load_direction",
     "node_mass",
     "weight",
     "solid_weight",
@@ -265,6 +266,16 @@ def external_force(model: Model, q: Quaternions, load_factor, gravity_factor=Non
         pre = model.preload
         loads = loads + _nodal_loads(q, pre.force, pre.moment, pre.followers, 1.0)
     return loads.reshape(-1)
+
+
+def load_direction(model: Model, q: Quaternions) -> Float[Array, " dofs"]:
+    """``d f_ext / d lam`` on all dofs at the node frames ``q``: the loads that the load factor scales (the external
+    force at load factor 1 without the preload, which is held constant)."""
+    one = jnp.ones((), q.dtype)
+    f = external_force(model, q, one)
+    if model.preload is not None:
+        f = f - external_force(model, q, jnp.zeros_like(one))
+    return f
 
 
 def _nodal_loads(q: Quaternions, force, moment, followers, follower_factor) -> Float[Array, "nodes 6"]:

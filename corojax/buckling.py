@@ -50,10 +50,12 @@ class Buckling(eqx.Module):
 def _linear_buckling(model: Model, k: int, tangent: AbstractTangent) -> Buckling:
     pattern = model.dofs.pattern()
     zero = jnp.zeros((), model.dtype)
-    f = assembly.external_force(model, model.q0, jnp.ones((), model.dtype))[model.dofs.free.array]
+    # about the rest state, or a preload's equilibrium (with_preload: the preload held, its state differentiable)
+    x_start, q_start = (model.x0, model.q0) if model.preload is None else (model.preload.x, model.preload.q)
+    f = assembly.load_direction(model, q_start)[model.dofs.free.array]
 
     def tangent_at(du, lam):
-        x, q = assembly.apply_increment(model, model.x0, model.q0, du)
+        x, q = assembly.apply_increment(model, x_start, q_start, du)
         return to_dense(pattern, assembly.tangent_values(model, x, q, lam, tangent))
 
     # one evaluation of the tangent at rest and its linearization in (du, lam): K0 first (it fixes the direction
@@ -88,6 +90,9 @@ def _linear_buckling(model: Model, k: int, tangent: AbstractTangent) -> Buckling
 def linear_buckling(model: Model, k: int = 4, *, tangent: AbstractTangent | None = None) -> Buckling:
     """The ``k`` lowest critical load factors of ``model``'s loads and their buckling modes, by linearized
     (eigenvalue) buckling about the reference state: ``(K0 + lam KG) phi = 0`` (see the module docstring).
+    For a preloaded model (:func:`corojax.with_preload`) ``K0`` is the tangent at the preload's equilibrium (the
+    preload held, its geometric and load stiffness included) and ``lam`` scales ``model``'s own loads on top: the
+    critical live load of a structure under its dead load; derivatives then also reach the preload's state.
 
     - ``k``: how many (at most the number of free dofs).
     - ``tangent``: the tangent strategy of ``K0`` and ``KG`` (default :class:`~corojax.ExactTangent`).
@@ -106,14 +111,13 @@ def linear_buckling(model: Model, k: int = 4, *, tangent: AbstractTangent | None
     if not isinstance(model, Model):
         raise ValueError(f"linear_buckling expects a Model from Scene.build(), got {type(model).__name__}")
     validation.refuse_support_motion(model, "linear_buckling", "its linear path is that of the dead loads only")
-    validation.refuse_preload(model, "linear_buckling")
     n_free = model.dofs.n_free
     if not isinstance(k, int) or isinstance(k, bool) or not 1 <= k <= n_free:
         raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")
-    if model.followers is not None:
+    if model.followers is not None or (model.preload is not None and model.preload.followers is not None):
         raise ValueError(
-            "linear_buckling takes dead loads only: this model has follower loads, whose stability is lost by "
-            "flutter (look at the eigenvalues of M^-1 K at the loaded state instead)"
+            "linear_buckling takes dead loads only: this model has follower loads (or its preload has), whose "
+            "stability is lost by flutter (look at the eigenvalues of M^-1 K at the loaded state instead)"
         )
     tangent = ExactTangent() if tangent is None else tangent
     if not isinstance(tangent, AbstractTangent):

@@ -595,7 +595,8 @@ def with_preload(model: Model, base: Model, result: StaticResult) -> Model:
       solve that reached the end).
 
     **Returns:** a :class:`~corojax.Model` equal to ``model`` with ``preload`` set (:class:`~corojax.model.Preload`).
-    ``arc_length``, ``simulate``, ``linear_buckling`` and ``modes`` refuse preloaded models. Under ``jax.vmap``, map this
+    :func:`arc_length` follows the path of ``model``'s loads from the preload's equilibrium, and
+    :func:`corojax.linear_buckling` linearizes about it; ``simulate`` and ``modes`` refuse preloaded models. Under ``jax.vmap``, map this
     function over batched models and results.
     """
     from .model import FollowerLoads, Preload  # noqa: PLC0415
@@ -719,7 +720,7 @@ def _arc_length(
 
     def solve_two(x, q, lam, r, model=model):
         values = assembly.tangent_values(model, x, q, lam, tangent)
-        f_ref = assembly.external_force(model, q, jnp.asarray(1.0, x.dtype))[free]
+        f_ref = assembly.load_direction(model, q)[free]
         both = jax.vmap(lambda b: linear_solver.solve(state, values, b))(jnp.stack([-r, f_ref]))
         return both[0], both[1], values
 
@@ -839,7 +840,8 @@ def _arc_length(
         return carry, (lamn, xn, qn, ok, iters, ds_used, status, failed)
 
     t0 = jnp.zeros((n_t,), dtype).at[-1].set(1.0)  # first predictor: load increasing
-    init = (model.x0, model.q0, jnp.asarray(0.0, dtype), t0, ds, jnp.asarray(True), jnp.asarray(0))
+    x_start, q_start = (model.x0, model.q0) if model.preload is None else (model.preload.x, model.preload.q)
+    init = (x_start, q_start, jnp.asarray(0.0, dtype), t0, ds, jnp.asarray(True), jnp.asarray(0))
     carry, out = jax.lax.scan(step, init, None, length=max_steps)
     lams, xs, qs, oks, iters, dss, statuses, failed = out
     first_fail = jnp.argmax(failed)
@@ -882,7 +884,8 @@ def arc_length(
     step's direction ``(dx, dlam)`` (positive dot product), not from the sign of the previous load increment,
     so the path turns around limit points instead of going back. On failure ``ds`` is halved (down to
     ``ds * ds_min_factor``); after success it is scaled by ``sqrt(target_iterations / iterations)`` within
-    ``[0.5, 2]`` and bounded by ``ds * ds_max_factor``.
+    ``[0.5, 2]`` and bounded by ``ds * ds_max_factor``. A preloaded model (:func:`with_preload`) starts from the
+    preload's equilibrium at ``lam = 0``, the preload held constant: ``lam`` scales ``model``'s own loads.
 
     **Arguments:** ``model``; ``ds`` (initial arc-length increment, model length units); ``max_steps``;
     ``tangent``, ``linear_solver``, ``tol``, ``increment_tol``, ``max_iterations`` as in :func:`solve_static`
@@ -905,7 +908,6 @@ def arc_length(
     validation.refuse_support_motion(
         model, "arc_length", "arc-length continuation scales the loads only: use solve_static (displacement control)"
     )
-    validation.refuse_preload(model, "arc_length")
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     if not isinstance(tangent, AbstractTangent):

@@ -1,7 +1,8 @@
 """Staged static analysis: ``cj.with_preload(model, base, result)`` holds ``base``'s loads constant and starts the
 next solve from ``result``'s equilibrium. Checked against one-stage solves of the summed loads (conservative loads:
 the same equilibrium), against superposition under linear kinematics (a settlement after the self-weight),
-derivatives against central differences, vmap, and refusals."""
+derivatives against central differences, vmap, arc-length continuation and linear buckling from a preload, and
+refusals."""
 
 import equinox as eqx
 import jax
@@ -11,7 +12,7 @@ import pytest
 from jaxtyping import TypeCheckError
 
 import corojax as cj
-from corojax import assembly
+from corojax import assembly, scenes
 
 SEC = cj.BeamSection.rectangle(E=1e7, nu=0.3, width=0.1, height=0.1, density=2000.0)
 N = 6
@@ -143,7 +144,7 @@ def test_refusals():
     with pytest.raises(ValueError, match="batched"):
         cj.with_preload(live, base, batched)
     staged = cj.with_preload(live, base, r1)
-    for call in (lambda: cj.arc_length(staged, ds=0.1, max_steps=2), lambda: cj.linear_buckling(staged, k=1),
+    for call in (lambda: cj.linear_buckling(staged, k=1),  # (its preload has a follower load)
                  lambda: cj.simulate(staged, t_end=0.01, dt=0.01), lambda: cj.modes(staged, k=1)):
         with pytest.raises(ValueError, match="preload"):
             call()
@@ -152,3 +153,58 @@ def test_refusals():
     for field in (lambda m: m.preload.force, lambda m: m.preload.x):
         bad = eqx.tree_at(field, staged, field(staged).at[-1, 2].set(jnp.nan))
         assert bool(cj.validation.invalid_values(bad))
+
+
+def test_arc_length_from_a_preload_follows_the_path_of_the_summed_loads():
+    """Williams' toggle frame preloaded at 0.2 of its reference load (below the limit point, 0.347), then followed
+    by arc length in the same load: every point of the path is an equilibrium of the unstaged frame at load factor
+    ``0.2 + lam`` (1e-7 of the load), the path starts at the preload (``lam`` near 0) and passes the limit point
+    at the unstaged frame's limit load, then snaps through."""
+    plain = scenes.toggle_frame(10, load=100.0).build()
+    base = scenes.toggle_frame(10, load=20.0).build()
+    staged = cj.with_preload(plain, base, cj.solve_static(base, steps=2))
+    path = cj.arc_length(staged, ds=0.05, max_steps=10)
+    assert bool(path.success) and int(path.n_steps) == 10
+    lam = np.asarray(path.load_factor)
+    norms = jax.jit(jax.vmap(lambda x, q, s: jnp.linalg.norm(assembly.residual(plain, x, q, s + 0.2))))(
+        path.x, path.q, path.load_factor
+    )
+    f_ref = float(jnp.linalg.norm(assembly.load_direction(plain, plain.q0)))
+    assert np.all(np.asarray(norms) <= 1e-7 * f_ref), np.asarray(norms)
+    assert 0.0 < lam[0] < 0.1
+    falls = np.flatnonzero(np.diff(lam) < 0.0)
+    assert falls.size, lam
+    k_max = int(falls[0])  # the limit point: the first local maximum of the load factor
+    assert k_max > 0 and lam[-1] > lam[k_max]  # the load rises, falls (snap-through), then rises again
+    # the plain path's largest sample before its snap-through is 0.3468 (tests/test_statics.py, 14 steps of 0.05);
+    # this path samples it at 0.3492
+    assert 0.3468 <= 0.2 + lam[k_max] < 0.352
+
+
+def test_linear_buckling_about_a_preload():
+    """A column (6 elements, two distinct bending stiffnesses) under 0.4 of its axial load as a preload, the same
+    load on top: its critical load factors are those of the column alone minus 0.4, to the column's axial
+    shortening under the preload (measured 4e-5 and 1.2e-4), the buckling modes the same. The forward-mode
+    derivative with respect to the preload's magnitude (through the preload's state: the first solve's implicit
+    derivative, then the tangent and the eigenproblem) matches central differences and is -1 to the same order."""
+    sec = cj.BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.03)
+    column = scenes.euler_column(6, imperfection=0.0, section=sec).build()
+
+    def critical(c):
+        dead = eqx.tree_at(lambda m: m.force, column, c * column.force)
+        b = cj.linear_buckling(cj.with_preload(column, dead, cj.solve_static(dead, steps=2, throw=False)), k=2)
+        return b.load_factor, b.shapes
+
+    def with_derivative(c):
+        (lam, shapes), (dlam, _) = jax.jvp(critical, (c,), (jnp.ones_like(c),))
+        return lam, shapes, dlam
+
+    alone = cj.linear_buckling(column, k=2)
+    h = 1e-4
+    lam, shapes, dlam = jax.jit(jax.vmap(with_derivative))(jnp.array([0.4, 0.4 - h, 0.4 + h]))
+    assert float(alone.load_factor[1] / alone.load_factor[0]) > 2.0  # distinct modes
+    np.testing.assert_allclose(lam[0], alone.load_factor - 0.4, atol=2e-4)
+    np.testing.assert_allclose(shapes[0], alone.shapes, atol=1e-6)
+    fd = (lam[2] - lam[1]) / (2 * h)
+    np.testing.assert_allclose(dlam[0], fd, rtol=1e-6)
+    np.testing.assert_allclose(dlam[0], -1.0, atol=5e-4)
