@@ -38,6 +38,7 @@ from .dynamics import (  # noqa: E402
     RayleighDamping,
     TimeTable,
     Trajectory,
+    dynamic_reactions,
     modes,
     simulate,
 )
@@ -87,6 +88,7 @@ __all__ = [
     "PrescribedMotion",
     "dynamics",
     "simulate",
+    "dynamic_reactions",
     "modes",
     "Trajectory",
     "TimeTable",

@@ -46,6 +46,7 @@ __all__ = [
     "internal_force",
     "external_force",
     "load_direction",
+    "start_state",
     "node_mass",
     "weight",
     "solid_weight",
@@ -266,6 +267,12 @@ def external_force(model: Model, q: Quaternions, load_factor, gravity_factor=Non
         pre = model.preload
         loads = loads + _nodal_loads(q, pre.force, pre.moment, pre.followers, 1.0)
     return loads.reshape(-1)
+
+
+def start_state(model: Model) -> tuple[Positions, Quaternions]:
+    """The state an analysis starts from: the preload's equilibrium for a preloaded model
+    (:func:`corojax.with_preload`), else the reference state ``(x0, q0)``."""
+    return (model.x0, model.q0) if model.preload is None else (model.preload.x, model.preload.q)
 
 
 def load_direction(model: Model, q: Quaternions) -> Float[Array, " dofs"]:

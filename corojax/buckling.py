@@ -51,7 +51,7 @@ def _linear_buckling(model: Model, k: int, tangent: AbstractTangent) -> Buckling
     pattern = model.dofs.pattern()
     zero = jnp.zeros((), model.dtype)
     # about the rest state, or a preload's equilibrium (with_preload: the preload held, its state differentiable)
-    x_start, q_start = (model.x0, model.q0) if model.preload is None else (model.preload.x, model.preload.q)
+    x_start, q_start = assembly.start_state(model)
     f = assembly.load_direction(model, q_start)[model.dofs.free.array]
 
     def tangent_at(du, lam):

@@ -112,6 +112,7 @@ __all__ = [
     "PrescribedMotion",
     "Trajectory",
     "simulate",
+    "dynamic_reactions",
     "Modes",
     "modes",
     "inertia_force",
@@ -361,8 +362,8 @@ class PrescribedMotion(eqx.Module):
     """Prescribed motion of fully fixed nodes: ``motion(t) -> (x (k, 3) world positions, q (k, 4) unit
     quaternions)`` for the ``k`` nodes in ``nodes`` (a JAX-traceable function of the time ``t``, e.g. a hub
     rotating with a given angle history). Velocities and accelerations are its exact time derivatives (forward
-    mode); the reactions at these nodes do work, which the energy bookkeeping does not include. At ``t = 0`` the
-    motion should give the reference state (the simulation starts from ``motion(0)``)."""
+    mode); the reactions at these nodes (:func:`dynamic_reactions`) do work, which the energy bookkeeping does not
+    include. At ``t = 0`` the motion should give the reference state (the simulation starts from ``motion(0)``)."""
 
     nodes: tuple = eqx.field(static=True)
     motion: Callable = eqx.field(static=True)
@@ -923,7 +924,7 @@ def _hht_run(hht: HHT, model: Model, physics: _Physics, load, dt, n_save: int, s
         return (book[0] + w_ext, book[1] + w_damp)
 
     t0 = jnp.zeros((), dtype)
-    x0, q0 = place(model.x0, model.q0, t0)
+    x0, q0 = place(*assembly.start_state(model), t0)
     v0, w0 = model.v0 * mask[:, :3], model.w0 * mask[:, 3:]
     p0 = prescribed(t0)
     if p0 is not None:
@@ -1383,6 +1384,60 @@ def initial_acceleration(model, physics, load, x, q, v, w, t, linear_solver, sol
     return acc[:, :3] + a_fixed, acc[:, 3:] + al_fixed
 
 
+@eqx.filter_jit
+def _dynamic_reactions(model: Model, physics: _Physics, load, traj: Trajectory):
+    from .postprocess import fixed_dofs  # noqa: PLC0415
+
+    fixed = fixed_dofs(model)
+
+    def row(x, q, v, w, a, alpha, t):
+        out_of_balance = physics.inertia(model, x, q, v, w, a, alpha) + _internal(model, x, q)
+        out_of_balance = out_of_balance - _external(model, physics, x, q, load(t))
+        fd = physics.damping_force(model, x, q, v, w)
+        if fd is not None:
+            out_of_balance = out_of_balance + fd
+        r = jnp.where(fixed, out_of_balance, jnp.zeros_like(out_of_balance))
+        return jnp.concatenate([r[:, :3], jax.vmap(rot.quat_rotate)(q, r[:, 3:])], axis=1)
+
+    return jax.vmap(row)(traj.x, traj.q, traj.v, traj.w, traj.a, traj.alpha, traj.t)
+
+
+def dynamic_reactions(
+    model: Model, traj: Trajectory, *, mass=None, damping=None, load=None
+) -> Float[Array, "T nodes 6"]:
+    """Support reactions along a trajectory, ``(T, n_nodes, 6)``: at each saved row, the force (N) and moment (N m)
+    that the supports exert on each node, in world axes; zero at the free dofs.
+
+    D'Alembert's balance of the fixed dofs at the row's state, velocities and accelerations: ``R = F_inertia +
+    f_int + f_damp - f_ext(t)``, with the inertia forces of the mass model (those of the free nodes' motion that
+    the consistent mass couples into the supports, and the support nodes' own masses where a
+    :class:`PrescribedMotion` drives them), the damping and the loads (scaled by ``load(t)``, the weight in
+    full). Pass the ``mass``, ``damping`` and ``load`` that :func:`simulate` was given (defaults the same). The
+    saved accelerations of :class:`HHT` (``alpha != 0``) balance the alpha-weighted forces of the scheme, so there
+    the reactions carry the scheme's O(alpha dt) departure from the instantaneous balance. A row that was not
+    reached repeats the last reached one.
+    """
+    if not isinstance(model, Model):
+        raise ValueError(f"dynamic_reactions expects a Model from Scene.build(), got {type(model).__name__}")
+    if not isinstance(traj, Trajectory):
+        raise ValueError(f"dynamic_reactions expects the Trajectory of simulate(model, ...), got {type(traj).__name__}")
+    n = model.n_nodes
+    if traj.x.ndim != 3 or traj.x.shape[1:] != (n, 3):
+        raise ValueError(
+            f"dynamic_reactions: the trajectory holds states of shape {traj.x.shape[1:]}, not ({n}, 3) for this "
+            f"model's {n} nodes (a batched trajectory: use jax.vmap)"
+        )
+    mass = ConsistentMass() if mass is None else mass
+    if not isinstance(mass, AbstractMass):
+        raise ValueError(f"mass must be cj.ConsistentMass() or cj.LumpedMass(), got {mass!r}")
+    if damping is not None and not isinstance(damping, RayleighDamping):
+        raise ValueError(f"damping must be cj.RayleighDamping(...) or None, got {damping!r}")
+    load = _constant_one if load is None else load
+    if not callable(load):
+        raise ValueError(f"load must be a callable of time or a cj.TimeTable, got {load!r}")
+    return _dynamic_reactions(model, _Physics(mass, damping), load, traj)
+
+
 def _simulate(model, integrator, physics, load, dt, n_save, save_every, linear_solver):
     traj = integrator._run(model, physics, load, dt, n_save, save_every, linear_solver)
     # traced values Scene.build() could not check: the status says so and no row claims convergence
@@ -1414,6 +1469,12 @@ def simulate(
 ) -> Trajectory:
     """Transient dynamics from the model's initial state (``Scene.set_velocity``; accelerations consistent).
 
+    A preloaded model (:func:`corojax.with_preload`, :class:`HHT` and :class:`Diffrax`) starts from the preload's
+    static equilibrium (with the model's initial velocities), the preload applied in full at all times beside the
+    loads scaled by ``load(t)``: e.g. a structure sagging under its weight, then excited. The preload holds the
+    weight of its static stage (``Scene.add_gravity`` there, lumped at the nodes as in statics), so build the
+    dynamic stage without gravity; released with no load of its own, it stays at the preload's equilibrium.
+
     **Arguments:**
     - ``t_end``, ``dt``: end time and output step (s); ``t_end / dt`` must be a whole number of steps.
     - ``integrator``: :class:`HHT` (default ``HHT(alpha=-0.1)``), :class:`Midpoint` (momentum-conserving) or
@@ -1436,7 +1497,6 @@ def simulate(
         raise ValueError(f"simulate expects a Model from Scene.build(), got {type(model).__name__}")
     validation.refuse_support_motion(model, "simulate", "move supports in time with simulate(..., motion="
                                      "cj.PrescribedMotion(...)), or build the scene without them")
-    validation.refuse_preload(model, "simulate")
     t_end, dt = float(t_end), float(dt)
     if not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end must be positive and finite, got {t_end}")
@@ -1452,6 +1512,9 @@ def simulate(
         raise ValueError(f"integrator must be cj.HHT(...), cj.Midpoint() or cj.Diffrax(...), got {integrator!r}")
     if isinstance(integrator, Midpoint) and damping is not None:
         raise ValueError("damping is not supported by the Midpoint integrator (use cj.HHT)")
+    if isinstance(integrator, Midpoint) and model.preload is not None:
+        raise ValueError("a preload (cj.with_preload) is not supported by the Midpoint integrator (use cj.HHT or "
+                         "cj.Diffrax)")
     mass = ConsistentMass() if mass is None else mass
     if not isinstance(mass, AbstractMass):
         raise ValueError(f"mass must be cj.ConsistentMass() or cj.LumpedMass(), got {mass!r}")
@@ -1546,8 +1609,9 @@ def mass_matrix_values(model: Model, mass: AbstractMass, x=None, q=None) -> Floa
 
 @eqx.filter_jit
 def _modes(model, k, mass, tangent):
-    K = _dense_free(model, assembly.tangent_values(model, model.x0, model.q0, jnp.zeros((), model.dtype), tangent))
-    M = _dense_free(model, mass_matrix_values(model, mass))
+    x, q = assembly.start_state(model)  # the reference state, or a preload's equilibrium
+    K = _dense_free(model, assembly.tangent_values(model, x, q, jnp.zeros((), model.dtype), tangent))
+    M = _dense_free(model, mass_matrix_values(model, mass, x, q))
     K = 0.5 * (K + K.T)
     # M = L L^T: K phi = omega^2 M phi  <=>  (L^-1 K L^-T) y = omega^2 y, phi = L^-T y; L^-1 with a product-only
     # derivative, so that derivatives under vmap add no LAPACK calls beside these (linalg._cholesky_inverse)
@@ -1565,10 +1629,17 @@ def _modes(model, k, mass, tangent):
 def modes(model: Model, k: int = 6, *, mass: AbstractMass | None = None, tangent: AbstractTangent | None = None) -> Modes:
     """Lowest ``k`` natural frequencies and mode shapes at the reference state (undeformed, unloaded):
     generalized eigenproblem ``K phi = omega^2 M phi`` on the free dofs, dense (a model of up to a few
-    thousand dofs). Differentiable with respect to the model's float leaves (distinct eigenvalues)."""
+    thousand dofs). Differentiable with respect to the model's float leaves (distinct eigenvalues).
+
+    A preloaded model (:func:`corojax.with_preload`) vibrates about the preload's equilibrium: ``K`` is the tangent
+    there (the preload's geometric and load stiffness included: a tensioned beam stiffens) and ``M`` the mass
+    matrix at that state; the model's own loads do not enter. A preload with follower loads is refused (its
+    stiffness is not symmetric)."""
     if not isinstance(model, Model):
         raise ValueError(f"modes expects a Model from Scene.build(), got {type(model).__name__}")
-    validation.refuse_preload(model, "modes")  # modes are those of the unloaded reference state
+    if model.preload is not None and model.preload.followers is not None:
+        raise ValueError("modes: the model's preload has follower loads, whose stiffness is not symmetric (flutter: "
+                         "look at the eigenvalues of M^-1 K at the loaded state instead)")
     n_free = model.dofs.n_free
     if not isinstance(k, int) or not 1 <= k <= n_free:
         raise ValueError(f"k must be an integer in [1, {n_free}] (free dofs), got {k!r}")

@@ -213,9 +213,10 @@ def _diffrax_run(
         dq = 0.5 * jax.vmap(rot.quat_mul)(y.q, w4)
         return _State(x=y.v * mask[:, :3], q=dq, v=a, w=al, work=power)
 
+    x_start, q_start = assembly.start_state(model)
     y0 = _State(
-        x=model.x0,
-        q=model.q0,
+        x=x_start,
+        q=q_start,
         v=model.v0 * mask[:, :3],
         w=model.w0 * mask[:, 3:],
         work=jnp.zeros((2,), dtype),

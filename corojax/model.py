@@ -149,17 +149,20 @@ class SupportMotion(eqx.Module):
 
 
 class Preload(eqx.Module):
-    """Loads held constant under a static solve and the equilibrium state they start it from
-    (:func:`corojax.with_preload`: a staged analysis, e.g. the dead load first and a live load or a support
-    settlement on top). :func:`corojax.solve_static` of a preloaded model solves ``f_int = f_pre + lam f_ext``,
-    ``lam`` from 0 to 1, starting from ``(x, q)``, and its reactions and residuals count the preload.
+    """Loads held constant and the equilibrium state they are in (:func:`corojax.with_preload`: a staged analysis,
+    e.g. the dead load first and a live load or a support settlement on top). :func:`corojax.solve_static` of a
+    preloaded model solves ``f_int = f_pre + lam f_ext``, ``lam`` from 0 to 1, starting from ``(x, q)``, and its
+    reactions and residuals count the preload; ``arc_length``, ``linear_buckling``, ``modes`` and ``simulate``
+    start from ``(x, q)`` too (:func:`corojax.assembly.start_state`).
 
     **Fields:**
     - ``force``: ``(n_nodes, 3)`` dead forces in world axes, the weight of the preloading stage included [force].
     - ``moment``: ``(n_nodes, 3)`` dead moments in world axes (node axes at a state ``q``: ``R(q)^T moment``).
     - ``followers``: :class:`FollowerLoads` or ``None``: follower loads at their full preload value.
-    - ``x``: ``(n_nodes, 3)``, ``q``: ``(n_nodes, 4)``: the state the solve starts from (the preloading stage's
-      equilibrium); a starting point only, never differentiated (the solution is defined by the equilibrium).
+    - ``x``: ``(n_nodes, 3)``, ``q``: ``(n_nodes, 4)``: the preloading stage's equilibrium. For ``solve_static`` and
+      ``arc_length`` only Newton's starting point (their solutions are defined by the equilibrium, so no derivative
+      passes through it); ``linear_buckling``, ``modes`` and ``simulate`` linearize about it or start from it, and
+      their derivatives pass through it.
     """
 
     force: Float[Array, "nodes 3"]

@@ -49,7 +49,7 @@ def reactions(
     world axes with the node's rotation), with the loads of :func:`~corojax.solve_static` (dead and follower loads
     and the weight, all scaled by ``load_factor``; pass ``res.load_factor`` when a solve stopped short of 1). At an
     equilibrium the reactions and the loads are in balance: ``sum R_force + sum F = 0``. Static: inertia and damping
-    forces of a dynamic state are not included.
+    forces of a dynamic state are not included (:func:`corojax.dynamic_reactions` includes them).
     """
     _check_state("reactions", model, x, q)
     lam = jnp.asarray(load_factor, model.dtype)

@@ -409,8 +409,7 @@ def _solve_static(
 
     targets = jnp.arange(1, steps + 1, dtype=dtype) / steps
     invalid = validation.invalid_values(model)  # traced values Scene.build() could not check: no level is tried
-    # a preloaded model starts from its preload's equilibrium (with_preload), any other at rest
-    x_start, q_start = (model.x0, model.q0) if model.preload is None else (model.preload.x, model.preload.q)
+    x_start, q_start = assembly.start_state(model)  # a preloaded model starts from its preload's equilibrium
     init = (x_start, q_start, jnp.asarray(0.0, dtype), jnp.asarray(nominal, dtype), ~invalid)
     (x, q, lam, _, ok), out = jax.lax.scan(level, init, targets)
     reached, iters, ncut, nsub, hist, statuses, lams, xs, qs = out
@@ -595,9 +594,10 @@ def with_preload(model: Model, base: Model, result: StaticResult) -> Model:
       solve that reached the end).
 
     **Returns:** a :class:`~corojax.Model` equal to ``model`` with ``preload`` set (:class:`~corojax.model.Preload`).
-    :func:`arc_length` follows the path of ``model``'s loads from the preload's equilibrium, and
-    :func:`corojax.linear_buckling` linearizes about it; ``simulate`` and ``modes`` refuse preloaded models. Under ``jax.vmap``, map this
-    function over batched models and results.
+    :func:`arc_length` follows the path of ``model``'s loads from the preload's equilibrium;
+    :func:`corojax.linear_buckling` and :func:`corojax.modes` linearize about it; :func:`corojax.simulate` (HHT,
+    diffrax) starts there, the preload applied in full at all times. Under ``jax.vmap``, map this function over
+    batched models and results.
     """
     from .model import FollowerLoads, Preload  # noqa: PLC0415
 
@@ -619,6 +619,11 @@ def with_preload(model: Model, base: Model, result: StaticResult) -> Model:
         raise ValueError(
             f"with_preload: result holds states of shape {jnp.shape(result.x)}, {jnp.shape(result.q)}, not ({n}, 3), "
             f"({n}, 4) (a batched result: use jax.vmap(with_preload) over the batch)"
+        )
+    if model.preload is not None:
+        raise ValueError(
+            "with_preload: model already carries a preload; preload the stage before it instead (stages chain "
+            "through base: with_preload(next_model, preloaded_model, its_result))"
         )
     if base.supports is not None:
         raise ValueError(
@@ -840,7 +845,7 @@ def _arc_length(
         return carry, (lamn, xn, qn, ok, iters, ds_used, status, failed)
 
     t0 = jnp.zeros((n_t,), dtype).at[-1].set(1.0)  # first predictor: load increasing
-    x_start, q_start = (model.x0, model.q0) if model.preload is None else (model.preload.x, model.preload.q)
+    x_start, q_start = assembly.start_state(model)
     init = (x_start, q_start, jnp.asarray(0.0, dtype), t0, ds, jnp.asarray(True), jnp.asarray(0))
     carry, out = jax.lax.scan(step, init, None, length=max_steps)
     lams, xs, qs, oks, iters, dss, statuses, failed = out

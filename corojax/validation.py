@@ -377,12 +377,3 @@ def refuse_support_motion(model, where: str, instead: str) -> None:
             f"solve_static applies; {instead}"
         )
 
-
-def refuse_preload(model, where: str) -> None:
-    """``ValueError`` when ``model`` carries a preload (:func:`corojax.with_preload`), which only
-    :func:`corojax.solve_static` applies; ``where`` names the refusing function."""
-    if model.preload is not None:
-        raise ValueError(
-            f"{where}: the model carries a preload (corojax.with_preload), which only solve_static applies; pass the "
-            "model without it (the model given to with_preload), with the preload's loads added to its own if needed"
-        )
