@@ -104,6 +104,8 @@ _LONG_FIRST = (
 #   2026-12-25 (twenty-second session, new): test_buckling.py::test_lateral_buckling_mode_and_load (a program of its
 #   own; the nonlinear test of the same scene stays) and ::test_critical_load_gradient_reverse_mode (~1 min compile;
 #   the jvp test against central differences stays)
+#   2026-12-25 (twenty-fifth session, new): test_preload.py::test_linear_buckling_about_a_preload_derivative (a ~65 s
+#   jvp compile; the values and their central differences stay in ::test_linear_buckling_about_a_preload)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

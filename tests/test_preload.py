@@ -184,34 +184,44 @@ def test_arc_length_from_a_preload_follows_the_path_of_the_summed_loads():
     assert 0.3468 <= 0.2 + lam[k_max] < 0.352
 
 
+_COLUMN_SECTION = cj.BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.03)
+
+
+def _preloaded_critical(c):
+    """Critical factors and modes (2) of a 6-element column's axial load on top of ``c`` times that load."""
+    column = scenes.euler_column(6, imperfection=0.0, section=_COLUMN_SECTION).build()
+    dead = eqx.tree_at(lambda m: m.force, column, c * column.force)
+    b = cj.linear_buckling(cj.with_preload(column, dead, cj.solve_static(dead, steps=2, throw=False)), k=2)
+    return b.load_factor, b.shapes
+
+
 def test_linear_buckling_about_a_preload():
     """A column (6 elements, two distinct bending stiffnesses) under 0.4 of its axial load as a preload, the same
     load on top: its critical load factors are those of the column alone minus 0.4, to the column's axial
-    shortening under the preload (measured 4e-5 and 1.2e-4), the buckling modes the same. The forward-mode
-    derivative with respect to the preload's magnitude (through the preload's state: the first solve's implicit
-    derivative, then the tangent and the eigenproblem) matches central differences and is -1 to the same order."""
-    sec = cj.BeamSection.rectangle(E=2.1e11, nu=0.3, width=0.02, height=0.03)
-    column = scenes.euler_column(6, imperfection=0.0, section=sec).build()
-
-    def critical(c):
-        dead = eqx.tree_at(lambda m: m.force, column, c * column.force)
-        b = cj.linear_buckling(cj.with_preload(column, dead, cj.solve_static(dead, steps=2, throw=False)), k=2)
-        return b.load_factor, b.shapes
-
-    def with_derivative(c):
-        (lam, shapes), (dlam, _) = jax.jvp(critical, (c,), (jnp.ones_like(c),))
-        return lam, shapes, dlam
-
-    alone = cj.linear_buckling(column, k=2)
+    shortening under the preload (measured 4e-5 and 1.2e-4), the buckling modes the same; central differences in
+    the preload's magnitude give -1 to the same order (one vmapped program)."""
+    alone = cj.linear_buckling(scenes.euler_column(6, imperfection=0.0, section=_COLUMN_SECTION).build(), k=2)
     h = 1e-4
-    lam, shapes, dlam = jax.jit(jax.vmap(with_derivative))(jnp.array([0.4, 0.4 - h, 0.4 + h]))
+    lam, shapes = jax.jit(jax.vmap(_preloaded_critical))(jnp.array([0.4, 0.4 - h, 0.4 + h]))
     assert float(alone.load_factor[1] / alone.load_factor[0]) > 2.0  # distinct modes
     np.testing.assert_allclose(lam[0], alone.load_factor - 0.4, atol=2e-4)
     np.testing.assert_allclose(shapes[0], alone.shapes, atol=1e-6)
-    fd = (lam[2] - lam[1]) / (2 * h)
-    np.testing.assert_allclose(dlam[0], fd, rtol=1e-6)
-    np.testing.assert_allclose(dlam[0], -1.0, atol=5e-4)
+    np.testing.assert_allclose((lam[2] - lam[1]) / (2 * h), -1.0, atol=5e-4)
 
+
+@pytest.mark.slow  # CI time: a ~65 s compile of the jvp through the first solve and the eigenproblem
+def test_linear_buckling_about_a_preload_derivative():
+    """The forward-mode derivative of the preloaded column's critical factors with respect to the preload's
+    magnitude (through the preload's state: the first solve's implicit derivative, then the tangent and the
+    eigenproblem) matches central differences (measured: -1.0000172 and -1.0002170, both ways)."""
+
+    def with_derivative(c):
+        (lam, _), (dlam, _) = jax.jvp(_preloaded_critical, (c,), (jnp.ones_like(c),))
+        return lam, dlam
+
+    h = 1e-4
+    lam, dlam = jax.jit(jax.vmap(with_derivative))(jnp.array([0.4, 0.4 - h, 0.4 + h]))
+    np.testing.assert_allclose(dlam[0], (lam[2] - lam[1]) / (2 * h), rtol=1e-6)
 
 def test_dynamics_from_a_preload():
     """A cantilever settled under its weight (the static stage), then simulated from that equilibrium with no
