@@ -1384,6 +1384,19 @@ def initial_acceleration(model, physics, load, x, q, v, w, t, linear_solver, sol
     return acc[:, :3] + a_fixed, acc[:, 3:] + al_fixed
 
 
+def _physics_arguments(mass, damping, load):
+    """``simulate``'s ``mass``, ``damping`` and ``load`` checked, with their defaults."""
+    mass = ConsistentMass() if mass is None else mass
+    if not isinstance(mass, AbstractMass):
+        raise ValueError(f"mass must be cj.ConsistentMass() or cj.LumpedMass(), got {mass!r}")
+    if damping is not None and not isinstance(damping, RayleighDamping):
+        raise ValueError(f"damping must be cj.RayleighDamping(...) or None, got {damping!r}")
+    load = _constant_one if load is None else load
+    if not callable(load):
+        raise ValueError(f"load must be a callable of time or a cj.TimeTable, got {load!r}")
+    return mass, damping, load
+
+
 @eqx.filter_jit
 def _dynamic_reactions(model: Model, physics: _Physics, load, traj: Trajectory):
     from .postprocess import fixed_dofs  # noqa: PLC0415
@@ -1427,14 +1440,7 @@ def dynamic_reactions(
             f"dynamic_reactions: the trajectory holds states of shape {traj.x.shape[1:]}, not ({n}, 3) for this "
             f"model's {n} nodes (a batched trajectory: use jax.vmap)"
         )
-    mass = ConsistentMass() if mass is None else mass
-    if not isinstance(mass, AbstractMass):
-        raise ValueError(f"mass must be cj.ConsistentMass() or cj.LumpedMass(), got {mass!r}")
-    if damping is not None and not isinstance(damping, RayleighDamping):
-        raise ValueError(f"damping must be cj.RayleighDamping(...) or None, got {damping!r}")
-    load = _constant_one if load is None else load
-    if not callable(load):
-        raise ValueError(f"load must be a callable of time or a cj.TimeTable, got {load!r}")
+    mass, damping, load = _physics_arguments(mass, damping, load)
     return _dynamic_reactions(model, _Physics(mass, damping), load, traj)
 
 
@@ -1515,14 +1521,7 @@ def simulate(
     if isinstance(integrator, Midpoint) and model.preload is not None:
         raise ValueError("a preload (cj.with_preload) is not supported by the Midpoint integrator (use cj.HHT or "
                          "cj.Diffrax)")
-    mass = ConsistentMass() if mass is None else mass
-    if not isinstance(mass, AbstractMass):
-        raise ValueError(f"mass must be cj.ConsistentMass() or cj.LumpedMass(), got {mass!r}")
-    if damping is not None and not isinstance(damping, RayleighDamping):
-        raise ValueError(f"damping must be cj.RayleighDamping(...) or None, got {damping!r}")
-    load = _constant_one if load is None else load
-    if not callable(load):
-        raise ValueError(f"load must be a callable of time or a cj.TimeTable, got {load!r}")
+    mass, damping, load = _physics_arguments(mass, damping, load)
     if motion is not None:
         if not isinstance(motion, PrescribedMotion):
             raise ValueError(f"motion must be a cj.PrescribedMotion, got {motion!r}")
