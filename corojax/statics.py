@@ -582,8 +582,9 @@ def with_preload(model: Model, base: Model, result: StaticResult) -> Model:
     loads and weight, plus ``base``'s own preload: stages chain). Typical uses: the self-weight first, then a live
     load, a settlement (``Scene.fix(..., displacement=...)`` in ``model``) or a load that the dead load must not
     follow. The reactions (:func:`corojax.reactions`) and residuals of the preloaded model count the preload. The
-    final state's derivatives reach ``base``'s loads (they enter the residual); the starting state is not
-    differentiated.
+    final state's derivatives reach ``base``'s loads (they enter the residual); to ``solve_static`` and
+    ``arc_length`` the starting state is only where Newton starts (no derivative passes through it), while
+    ``linear_buckling``, ``modes`` and ``simulate`` differentiate through it (and through ``result``).
 
     **Arguments:**
     - ``model``: the next stage, built from the same scene topology as ``base`` (same nodes and supported dofs);
