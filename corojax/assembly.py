@@ -423,18 +423,21 @@ def apply_increment(model: Model, x: Positions, q: Quaternions, du_free: Float[A
 def support_state(model: Model, x: Positions, q: Quaternions, load_factor) -> tuple[Positions, Quaternions]:
     """``(x, q)`` with the prescribed support motion of ``model.supports`` put in at ``load_factor``: the fixed
     translation dofs of those nodes at ``x0 + lam displacement``, the turned nodes' frames at
-    ``exp(lam rotation) q0`` (world axes); everything else unchanged. ``(x, q)`` as given when there is none."""
+    ``exp(lam rotation) q0`` (world axes); everything else unchanged. ``(x, q)`` as given when there is none. For a
+    preloaded model the motion is measured from the preload's state (:func:`start_state`) instead of ``x0, q0``
+    (where the preloading stage left the supports)."""
     sm = model.supports
     if sm is None:
         return x, q
+    x_ref, q_ref = start_state(model)
     nodes = sm.nodes.array
     fixed = model.dofs.eliminated[nodes, :3]
     lam = jnp.asarray(load_factor, x.dtype)
-    x = x.at[nodes].set(jnp.where(fixed, model.x0[nodes] + lam * sm.displacement, x[nodes]))
+    x = x.at[nodes].set(jnp.where(fixed, x_ref[nodes] + lam * sm.displacement, x[nodes]))
     turned = np.flatnonzero(sm.turned.array)
     if turned.size:
         q_turned = jax.vmap(lambda r, q0: rot.quat_mul(rot.quat_exp(lam * r), q0))(
-            sm.rotation[turned], model.q0[nodes[turned]]
+            sm.rotation[turned], q_ref[nodes[turned]]
         )
         q = q.at[nodes[turned]].set(q_turned)
     return x, q

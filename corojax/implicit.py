@@ -10,7 +10,8 @@ with the base state ``(xb, qb)`` equal to ``(x*, q*)`` at the solved ``theta``, 
 the model: fixed translations are ``x* + (s(theta) - s*)`` with ``s = x0 + lam d`` (``d`` a prescribed support
 displacement, zero by default); nodes with a fixed rotation dof carry ``S(theta) S*^-1 q*`` with ``S = q0`` or, for a
 prescribed support rotation ``a``, ``exp(lam a) q0`` (a support that turns turns the node with it; a hinge keeps
-its free angle). The implicit function theorem gives the derivative of the increment ``u = (dx, dphi)`` at
+its free angle). For a preloaded model (:func:`corojax.with_preload`) the preload's state takes the place of
+``x0, q0`` there (the supports start where the stage before left them). The implicit function theorem gives the derivative of the increment ``u = (dx, dphi)`` at
 ``u = 0``,
 
     du/dtheta = -K^-1 dr/dtheta,     K = dr/du   (the EXACT tangent: ExactTangent + load stiffness),
@@ -52,8 +53,10 @@ def _base_state(model: Model, x_star, q_star, model_star: Model, lam):
     support displacements, nodes with a fixed rotation dof are turned by ``s s*^-1`` with ``s`` the support frame
     (``q0``, or ``exp(lam rotation) q0`` for a prescribed rotation; module docstring)."""
     fixed = model.dofs.eliminated
-    xs, qs = assembly.support_state(model, model.x0, model.q0, lam)
-    xs_star, qs_star = assembly.support_state(model_star, model_star.x0, model_star.q0, lam)
+    # supports sit at the reference state (or a preload's state: where the stage before left them), moved by the
+    # prescribed motion
+    xs, qs = assembly.support_state(model, *assembly.start_state(model), lam)
+    xs_star, qs_star = assembly.support_state(model_star, *assembly.start_state(model_star), lam)
     x = x_star + jnp.asarray(fixed[:, :3], model.dtype) * (xs - xs_star)
     turned = np.nonzero(fixed[:, 3:].any(axis=1))[0]
     q = q_star

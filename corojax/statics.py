@@ -96,7 +96,7 @@ def _force_scale(model: Model) -> Array:
     f_norm = jnp.linalg.norm(f_ref)
     if model.supports is not None:
         def residual_at(lam):
-            return assembly.residual(model, *assembly.support_state(model, model.x0, model.q0, lam), lam)
+            return assembly.residual(model, *assembly.support_state(model, *assembly.start_state(model), lam), lam)
 
         _, dr = jax.jvp(residual_at, (jnp.zeros_like(one),), (one,))
         f_norm = jnp.maximum(f_norm, jnp.linalg.norm(dr))
@@ -589,8 +589,8 @@ def with_preload(model: Model, base: Model, result: StaticResult) -> Model:
     **Arguments:**
     - ``model``: the next stage, built from the same scene topology as ``base`` (same nodes and supported dofs);
       its loads are the ones ``solve_static`` scales.
-    - ``base``: the model that ``result`` solved; it may not have a prescribed support motion (put the motion in
-      the stage whose solve applies it).
+    - ``base``: the model that ``result`` solved. A prescribed support motion of ``base`` is not repeated: the
+      supports stay where ``result`` has them, and ``model``'s own support motion is measured from there.
     - ``result``: ``solve_static(base, ...)``, converged; the preload is taken at its ``load_factor`` (1 for a
       solve that reached the end).
 
@@ -625,11 +625,6 @@ def with_preload(model: Model, base: Model, result: StaticResult) -> Model:
         raise ValueError(
             "with_preload: model already carries a preload; preload the stage before it instead (stages chain "
             "through base: with_preload(next_model, preloaded_model, its_result))"
-        )
-    if base.supports is not None:
-        raise ValueError(
-            "with_preload: base has prescribed support displacements or rotations; a preload holds loads only: "
-            "prescribe the support motion in the stage whose solve applies it (model)"
         )
     if model.dtype != base.dtype or result.x.dtype != model.dtype:
         raise ValueError(f"with_preload: model, base and result differ in dtype ({model.dtype}, {base.dtype}, "

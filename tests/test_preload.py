@@ -71,12 +71,12 @@ def test_stages_reach_the_equilibrium_of_the_summed_loads():
     assert int(r_rest.iterations.max()) <= 1
 
 
-def _two_spans(settlement=0.0, gravity=False):
+def _two_spans(settlement=None, gravity=False):
     """Two 1 m spans along x on a pin and two rollers (z), the middle roller settled by ``settlement``."""
     sc = cj.Scene()
     ids = sc.add_beam_line([0.0, 0.0, 0.0], [2.0, 0.0, 0.0], n=2 * N, section=SEC, up=(0.0, 0.0, 1.0))
     sc.fix(ids[0], "x y z rx")
-    sc.fix(ids[N], "y z", displacement=(0.0, 0.0, -settlement) if settlement else None)
+    sc.fix(ids[N], "y z", displacement=None if settlement is None else (0.0, 0.0, -settlement))
     sc.fix(ids[-1], "y z")
     if gravity:
         sc.add_gravity((0.0, 0.0, -9.81))
@@ -131,11 +131,6 @@ def test_refusals():
     live = _cantilever(live=100.0)
     with pytest.raises(ValueError, match="topology"):
         cj.with_preload(_two_spans()[0], base, r1)
-    sc = cj.Scene()
-    ids = sc.add_beam_line([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], n=N, section=SEC, up=(0.0, 0.0, 1.0))
-    sc.fix(ids[0], displacement=(0.0, 0.0, 1e-3))
-    with pytest.raises(ValueError, match="support displacements or rotations"):
-        cj.with_preload(live, sc.build(), r1)
     failed = eqx.tree_at(lambda r: r.status, r1, cj.RESULTS.newton_failed)
     with pytest.raises(ValueError, match="did not converge"):
         cj.with_preload(live, base, failed)
@@ -273,3 +268,47 @@ def test_modes_of_a_tensioned_beam():
     np.testing.assert_allclose(alone, (orders * np.pi / L) ** 2 * np.sqrt(stiffness / rho_A), rtol=1e-3)
     np.testing.assert_allclose(tensioned / alone, np.sqrt(1.0 + T * L**2 / (orders**2 * np.pi**2 * stiffness)),
                                rtol=2e-3)
+
+
+def test_three_stages_weight_settlement_live_load_superpose_under_linear_kinematics():
+    """Weight, then a settlement of the middle support, then a live point load at midspan of the first span, as
+    three chained stages (the settled stage is the base of the third): under linear kinematics the final
+    displacements and reactions are the sums of the three stages alone (to round-off), the settled support stays
+    settled in the third stage; ``jax.grad`` of the final midspan deflection with respect to the settlement (a
+    value of the second stage, reaching the third through its state) matches central differences."""
+    d, P = 1e-3, 5.0
+    weight, ids = _two_spans(gravity=True)
+    r_weight = cj.solve_static(weight, steps=1)
+
+    def loaded():
+        sc = cj.Scene()
+        sc_ids = sc.add_beam_line([0.0, 0.0, 0.0], [2.0, 0.0, 0.0], n=2 * N, section=SEC, up=(0.0, 0.0, 1.0))
+        sc.fix(sc_ids[0], "x y z rx")
+        sc.fix(sc_ids[N], "y z")
+        sc.fix(sc_ids[-1], "y z")
+        sc.add_load(sc_ids[N // 2], force=(0.0, 0.0, -P))
+        return sc.build(kinematics="linear")
+
+    def final(settlement):
+        settled = _two_spans(settlement=settlement)[0]
+        stage2 = cj.with_preload(settled, weight, r_weight)
+        r2 = cj.solve_static(stage2, steps=1, throw=False)
+        stage3 = cj.with_preload(loaded(), stage2, r2)
+        r3 = cj.solve_static(stage3, steps=1, throw=False)
+        return r3.x, cj.reactions(stage3, r3.x, r3.q)
+
+    x3, R3 = final(d)
+    alone = [(weight, r_weight)]
+    for m in (_two_spans(settlement=d)[0], loaded()):
+        alone.append((m, cj.solve_static(m, steps=1)))
+    x0 = weight.x0
+    np.testing.assert_allclose(x3 - x0, sum(r.x - x0 for _, r in alone), atol=1e-12)
+    R_sum = sum(cj.reactions(m, r.x, r.q) for m, r in alone)
+    np.testing.assert_allclose(R3, R_sum, atol=1e-9 * float(jnp.abs(R_sum).max()))
+    np.testing.assert_allclose(x3[ids[N], 2], -d, atol=1e-15)
+    mid = N // 2
+    g = float(jax.jit(jax.grad(lambda s: final(s)[0][mid, 2]))(d))
+    h = 1e-5
+    xs = jax.jit(jax.vmap(lambda s: final(s)[0][mid, 2]))(jnp.array([d - h, d + h]))
+    np.testing.assert_allclose(g, float(xs[1] - xs[0]) / (2 * h), rtol=1e-6)
+    assert abs(g) > 0.1  # the settlement pulls the span down
