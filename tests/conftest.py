@@ -106,6 +106,8 @@ _LONG_FIRST = (
 #   the jvp test against central differences stays)
 #   2026-12-25 (twenty-fifth session, new): test_preload.py::test_linear_buckling_about_a_preload_derivative (a ~65 s
 #   jvp compile; the values and their central differences stay in ::test_linear_buckling_about_a_preload)
+#   and test_dynamic_reactions.py::test_hinge_reaction_balances_the_momentum_of_a_swinging_rod[consistent] (a ~40 s
+#   HHT compile with the consistent mass; the exact lumped-mass balance stays)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth

@@ -27,7 +27,11 @@ def _trapezoid_gap(P, F, dt):
     return float(np.abs(np.diff(P, axis=0) / dt - 0.5 * (F[1:] + F[:-1])).max())
 
 
-@pytest.mark.parametrize("mass", [cj.LumpedMass(), cj.ConsistentMass()], ids=["lumped", "consistent"])
+@pytest.mark.parametrize(
+    "mass",
+    [cj.LumpedMass(), pytest.param(cj.ConsistentMass(), marks=pytest.mark.slow)],  # CI time: a ~40 s compile
+    ids=["lumped", "consistent"],
+)
 def test_hinge_reaction_balances_the_momentum_of_a_swinging_rod(mass):
     """A soft rod swings down from the horizontal about its hinge: the hinge reaction and the weight change the
     rod's momentum by the trapezoidal rule exactly (lumped mass: constant, 1e-9 of the weight; consistent mass: to

@@ -50,16 +50,21 @@ def test_stages_reach_the_equilibrium_of_the_summed_loads():
     np.testing.assert_allclose(r2.x, r_once.x, atol=1e-12)
     np.testing.assert_allclose(r2.q, r_once.q, atol=1e-12)
     # the exact tangent of the preloaded model at its equilibrium against jacfwd of its residual
-    lam = jnp.asarray(1.0)
-    K_values = assembly.tangent_values(stage2, r2.x, r2.q, lam, cj.ExactTangent())
     pattern = stage2.dofs.pattern()
+
+    @jax.jit
+    def tangents(model, x, q):  # the exact tangent, jacfwd of the residual, the tangent without the preload
+        lam = jnp.asarray(1.0)
+        K_values = assembly.tangent_values(model, x, q, lam, cj.ExactTangent())
+        J = jax.jacfwd(lambda du: assembly.residual(model, *assembly.apply_increment(model, x, q, du), lam))(
+            jnp.zeros(pattern.n))
+        bare = eqx.tree_at(lambda m: m.preload, model, None)
+        return K_values, J, assembly.tangent_values(bare, x, q, lam, cj.ExactTangent())
+
+    K_values, J, K_bare = tangents(stage2, r2.x, r2.q)
     K = jnp.zeros((pattern.n, pattern.n)).at[pattern.rows, pattern.cols].add(K_values)
-    J = jax.jacfwd(lambda du: assembly.residual(stage2, *assembly.apply_increment(stage2, r2.x, r2.q, du), lam))(
-        jnp.zeros(pattern.n))
     assert float(jnp.abs(J - K).max()) < 1e-9 * float(jnp.abs(J).max())
-    # (without the preload's load stiffness the two differ)
-    K_live = assembly.tangent_values(eqx.tree_at(lambda m: m.preload, stage2, None), r2.x, r2.q, lam, cj.ExactTangent())
-    assert float(jnp.abs(K_live - K_values).max()) > 10.0
+    assert float(jnp.abs(K_bare - K_values).max()) > 10.0  # (without the preload's load stiffness they differ)
     R2, R_once = cj.reactions(stage2, r2.x, r2.q), cj.reactions(once, r_once.x, r_once.q)
     np.testing.assert_allclose(R2, R_once, atol=1e-9 * float(jnp.abs(R_once).max()))
     # stages chain: a third stage preloaded by the second (its own preload included) takes the live load off again
