@@ -108,6 +108,9 @@ _LONG_FIRST = (
 #   jvp compile; the values and their central differences stay in ::test_linear_buckling_about_a_preload)
 #   and test_dynamic_reactions.py::test_hinge_reaction_balances_the_momentum_of_a_swinging_rod[consistent] (a ~40 s
 #   HHT compile with the consistent mass; the exact lumped-mass balance stays)
+#   and test_preload.py::test_derivative_through_the_stages_matches_central_differences (two programs of its own;
+#   the grad against central differences of ::test_three_stages_weight_settlement_live_load_superpose_under_linear_
+#   kinematics stays)
 
 
 # Memory maps (found 2026-12-14, ninth session): the worker segfaults inside XLA's compile seen since the fourth
