@@ -124,6 +124,7 @@ def test_uniaxial_patch_test_of_solids_driven_by_a_displacement(kinematics):
     np.testing.assert_allclose(R[left, 0].sum(), -F, rtol=1e-7)
 
 
+@pytest.mark.slow  # CI time (2026-12-25: 54-92 s); the three-stage settlement grad of test_preload.py stays
 def test_derivatives_and_vmap_through_a_prescribed_motion():
     """``jax.grad`` with respect to a traced settlement and a traced support rotation (one clamp moved by both)
     matches central differences (implicit differentiation follows the supports); a ``jit(vmap)`` of the solve
