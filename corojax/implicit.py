@@ -11,7 +11,8 @@ the model: fixed translations are ``x* + (s(theta) - s*)`` with ``s = x0 + lam d
 displacement, zero by default); nodes with a fixed rotation dof carry ``S(theta) S*^-1 q*`` with ``S = q0`` or, for a
 prescribed support rotation ``a``, ``exp(lam a) q0`` (a support that turns turns the node with it; a hinge keeps
 its free angle). For a preloaded model (:func:`corojax.with_preload`) the preload's state takes the place of
-``x0, q0`` there (the supports start where the stage before left them). The implicit function theorem gives the derivative of the increment ``u = (dx, dphi)`` at
+``x0, q0`` there (the supports start where the stage before left them). The implicit function theorem gives the
+derivative of the increment ``u = (dx, dphi)`` at
 ``u = 0``,
 
     du/dtheta = -K^-1 dr/dtheta,     K = dr/du   (the EXACT tangent: ExactTangent + load stiffness),

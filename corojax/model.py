@@ -160,8 +160,8 @@ class Preload(eqx.Module):
     - ``moment``: ``(n_nodes, 3)`` dead moments in world axes (node axes at a state ``q``: ``R(q)^T moment``).
     - ``followers``: :class:`FollowerLoads` or ``None``: follower loads at their full preload value.
     - ``x``: ``(n_nodes, 3)``, ``q``: ``(n_nodes, 4)``: the preloading stage's equilibrium. For ``solve_static`` and
-      ``arc_length`` only Newton's starting point (their solutions are defined by the equilibrium, so no derivative
-      passes through it); ``linear_buckling``, ``modes`` and ``simulate`` linearize about it or start from it, and
+      ``arc_length`` Newton's starting point, and the place the supports start from (derivatives pass through its
+      supported dofs only); ``linear_buckling``, ``modes`` and ``simulate`` linearize about it or start from it, and
       their derivatives pass through it.
     """
 

@@ -583,8 +583,8 @@ def with_preload(model: Model, base: Model, result: StaticResult) -> Model:
     load, a settlement (``Scene.fix(..., displacement=...)`` in ``model``) or a load that the dead load must not
     follow. The reactions (:func:`corojax.reactions`) and residuals of the preloaded model count the preload. The
     final state's derivatives reach ``base``'s loads (they enter the residual); to ``solve_static`` and
-    ``arc_length`` the starting state is only where Newton starts (no derivative passes through it), while
-    ``linear_buckling``, ``modes`` and ``simulate`` differentiate through it (and through ``result``).
+    ``arc_length`` the starting state is where Newton starts (a derivative passes through its supported dofs only),
+    while ``linear_buckling``, ``modes`` and ``simulate`` differentiate through it (and through ``result``).
 
     **Arguments:**
     - ``model``: the next stage, built from the same scene topology as ``base`` (same nodes and supported dofs);
